@@ -1,0 +1,44 @@
+# hato: `make demo` runs the main job in simulation, `make test` runs the test suite.
+# Both set everything up first: system packages (apt, when missing) and .venv/ in the repo root.
+
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PYTHON ?= python3
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: setup demo test lint bench clean system-deps
+
+setup: $(STAMP)
+
+# System libraries: EGL/OSMesa for offscreen MuJoCo rendering on a CPU, libusb for RealSense.
+system-deps:
+	@bash scripts/install_system_deps.sh
+
+$(STAMP): pyproject.toml scripts/install_system_deps.sh
+	@bash scripts/install_system_deps.sh
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/hato demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src hato_teleop hato_drivers hato_policy hato_sim tests bench
+
+bench: $(STAMP)
+	$(PY) bench/graph.py
+	$(PY) bench/sim.py
+	$(PY) bench/teleop.py
+	$(PY) bench/recording.py
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache

@@ -1,0 +1,1 @@
+"""Psyonic Ability Hand: the serial protocol and the client that runs the link."""

@@ -1,0 +1,1 @@
+"""Intel RealSense: frames to messages, and the device by serial number."""

@@ -1,0 +1,328 @@
+"""sim_bridge: the simulated rig on the hardware drivers' topics.
+
+Run: ``python -m hato_sim.sim_bridge --ros-args -p task:=block_stacking -p real_time:=false``.
+Subscribes to exactly the arm and hand command topics the UR5e and Ability Hand drivers take,
+publishes exactly their state topics (arm and hand joint states, EEF poses, touch, camera images
+and CameraInfo), plus /clock, /sim/task_status and /sim/objects; /sim/reset starts a new episode.
+Physics runs at physics_hz, locked to the wall clock (real_time) or as fast as it can go, with
+every stamp and /clock in simulated time.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from hato import graph, rig, topics
+from hato.graph import Node, ParameterDescriptor, convert
+from hato.graph.msgs import get_message
+from hato_sim.sim import Sim
+from hato_sim.tasks import TASKS
+
+# In real-time mode one timer tick advances physics to the wall clock; it never catches up more
+# than this much at once (a stall just lets simulated time fall behind).
+MAX_CATCHUP_S = 0.05
+TICK_S = 0.002  # real time: how often the loop looks at the wall clock
+FAST_TICK_S = 1e-4  # as fast as possible: the loop runs back to back, commands in between
+
+
+def _param(node: Node, name: str, default: Any, text: str) -> Any:
+    return node.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+
+
+def camera_frame_id(camera: str) -> str:
+    return f"{camera}_color_optical_frame"
+
+
+class SimBridge(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim_bridge", **kwargs)
+        task = str(_param(self, "task", "block_stacking", f"task: one of {sorted(TASKS)}"))
+        seed = int(_param(self, "seed", 0, "seed of the first episode's initial state"))
+        init = str(_param(self, "init", "default", "initialisation: default or rare"))
+        self.real_time = bool(_param(self, "real_time", True,
+                                     "lock simulated time to the wall clock; false runs as fast "
+                                     "as possible (follow /clock with use_sim_time)"))
+        physics_hz = float(_param(self, "physics_hz", 500.0, "physics rate (Hz)"))
+        self.state_hz = float(_param(self, "state_hz", 100.0, "joint state/touch/pose rate (Hz)"))
+        self.camera_hz = float(_param(self, "camera_hz", 10.0, "camera frame rate (Hz)"))
+        self.objects_hz = float(_param(self, "objects_hz", 30.0, "/sim/objects rate (Hz)"))
+        h = int(_param(self, "camera_height", rig.CAMERA_HEIGHT, "camera image height (px)"))
+        w = int(_param(self, "camera_width", rig.CAMERA_WIDTH, "camera image width (px)"))
+        enable = bool(_param(self, "enable_cameras", True, "render and publish cameras at all"))
+        cams = list(_param(self, "cameras", list(rig.CAMERAS),
+                           f"which cameras to render, of {list(rig.CAMERAS)}"))
+        self.publish_depth = bool(_param(self, "publish_depth", True, "publish depth images"))
+        self.command_timeout = float(_param(
+            self, "command_timeout", 0.1,
+            "seconds (simulated) without an arm command before the arm holds where it is"))
+        for name, v in (("state_hz", self.state_hz), ("camera_hz", self.camera_hz),
+                        ("objects_hz", self.objects_hz), ("command_timeout",
+                                                          self.command_timeout)):
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"parameter {name} must be positive, got {v}")
+        if self.state_hz > physics_hz or self.camera_hz > physics_hz:
+            raise ValueError("state_hz and camera_hz cannot exceed physics_hz")
+        unknown = [c for c in cams if c not in rig.CAMERAS]
+        if unknown:
+            raise ValueError(f"unknown cameras {unknown}; the rig has {list(rig.CAMERAS)}")
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; known tasks: {sorted(TASKS)}")
+        self.cameras = [c for c in rig.CAMERAS if c in cams] if enable else []
+
+        self.sim = Sim(task, seed, init, camera_height=h, camera_width=w, physics_hz=physics_hz)
+        self.dt = self.sim.timestep
+
+        # --- publishers: exactly the rig's state rows, plus the sim's own topics ---------------
+        self.pubs: dict[str, Any] = {}
+        for spec in topics.RIG_STATE_TOPICS:
+            self.pubs[spec.name] = self.create_publisher(get_message(spec.type), spec.name,
+                                                         graph.topic_qos(spec.name))
+        for name in (topics.CLOCK, topics.SIM_TASK_STATUS, topics.SIM_OBJECTS):
+            self.pubs[name] = self.create_publisher(get_message(topics.spec(name).type), name,
+                                                    graph.topic_qos(name))
+        self._types = {n: get_message(topics.spec(n).type) for n in self.pubs}
+        self._msgs = self._state_messages()
+        # --- subscriptions: exactly the rig's command rows ----------------------------------
+        self.last_arm_cmd: dict[str, float | None] = {s: None for s in rig.SIDES}
+        self.commands_received = {s: 0 for s in rig.SIDES}
+        for spec in topics.RIG_COMMAND_TOPICS:
+            side = spec.name.strip("/").split("_")[0]
+            cb = (self._arm_callback(side) if spec.name == topics.arm_joint_command(side)
+                  else self._hand_callback(side))
+            self.create_subscription(get_message(spec.type), spec.name, cb,
+                                     graph.topic_qos(spec.name))
+        self.create_subscription(get_message(topics.spec(topics.SIM_RESET).type), topics.SIM_RESET,
+                                 self.on_reset, graph.topic_qos(topics.SIM_RESET))
+
+        self._next_state = self._next_cam = self._next_obj = self._next_status = 0.0
+        self._wall0 = time.monotonic()
+        self._sim0 = self.sim.sim_time
+        self._last_status: tuple | None = None
+        self.timer = self.create_timer(TICK_S if self.real_time else FAST_TICK_S, self.tick)
+        self.get_logger().info(
+            f"sim {task} seed {seed} ({init}), physics {physics_hz:g} Hz, state "
+            f"{self.state_hz:g} Hz, cameras {self.cameras or 'off'} at {self.camera_hz:g} Hz "
+            f"{w}x{h}, {'real time' if self.real_time else 'as fast as possible'}")
+
+    # --- commands ------------------------------------------------------------------------------
+    def _arm_callback(self, side: str):
+        names = rig.arm_joint_names(side)
+
+        def on_arm(msg: Any) -> None:
+            try:
+                q = convert.joint_positions(msg, names)
+                self.sim.set_arm_targets(side, q)
+            except (KeyError, ValueError) as e:
+                self.get_logger().warning(f"{side} arm command rejected: {e}",
+                                          throttle_duration_sec=1.0)
+                return
+            self.last_arm_cmd[side] = self.sim.sim_time
+            self.commands_received[side] += 1
+
+        return on_arm
+
+    def _hand_callback(self, side: str):
+        names = rig.hand_joint_names(side)
+
+        def on_hand(msg: Any) -> None:
+            try:
+                self.sim.set_hand_targets(side, convert.joint_positions(msg, names))
+            except (KeyError, ValueError) as e:
+                self.get_logger().warning(f"{side} hand command rejected: {e}",
+                                          throttle_duration_sec=1.0)
+
+        return on_hand
+
+    def on_reset(self, msg: Any) -> None:
+        task = msg.task or self.sim.task.name
+        init = msg.init or self.sim.init
+        seed = None if int(msg.seed) < 0 else int(msg.seed)
+        try:
+            self.sim.reset(task, seed, init)
+        except ValueError as e:
+            self.get_logger().error(f"reset rejected: {e}")
+            return
+        self.last_arm_cmd = {s: None for s in rig.SIDES}
+        self._next_state = self._next_cam = self._next_obj = self._next_status = 0.0
+        self._wall0, self._sim0 = time.monotonic(), self.sim.sim_time
+        self._last_status = None
+        self.get_logger().info(f"reset: {self.sim.task.name} seed {self.sim.seed} "
+                               f"({self.sim.init}), episode {self.sim.episode}")
+        self._publish_state()
+        self._publish_status(force=True)
+
+    # --- the loop ------------------------------------------------------------------------------
+    def tick(self) -> None:
+        if self.real_time:
+            target = self._sim0 + (time.monotonic() - self._wall0)
+            behind = target - self.sim.sim_time
+            if behind > MAX_CATCHUP_S:  # we stalled: slip instead of racing to catch up
+                self._wall0 += behind - MAX_CATCHUP_S
+                behind = MAX_CATCHUP_S
+            n = int(behind / self.dt)
+        else:
+            n = max(1, int(round(1.0 / (self.state_hz * self.dt))))
+        if n <= 0:
+            return
+        while n > 0:
+            t = self.sim.sim_time
+            nxt = min(self._next_state, self._next_cam if self.cameras else np.inf)
+            k = min(n, max(1, int(np.ceil((nxt - t) / self.dt - 1e-9))))
+            self._watchdog()
+            self.sim.step(k)
+            n -= k
+            self._events()
+
+    def _watchdog(self) -> None:
+        now = self.sim.sim_time
+        for s in rig.SIDES:
+            last = self.last_arm_cmd[s]
+            if last is not None and now - last > self.command_timeout:
+                self.sim.hold_arm(s)
+                self.last_arm_cmd[s] = None
+                self.get_logger().warning(
+                    f"{s} arm commands stale for {self.command_timeout:g} s: holding position",
+                    throttle_duration_sec=5.0)
+
+    def _events(self) -> None:
+        t = self.sim.sim_time
+        if t + 1e-9 >= self._next_state:
+            self._next_state = t + 1.0 / self.state_hz
+            self._publish_state()
+        if self.cameras and t + 1e-9 >= self._next_cam:
+            self._next_cam = t + 1.0 / self.camera_hz
+            self._publish_cameras()
+        if t + 1e-9 >= self._next_obj:
+            self._next_obj = t + 1.0 / self.objects_hz
+            self._publish_objects()
+        if t + 1e-9 >= self._next_status:
+            self._next_status = t + 0.5
+            self._publish_status(force=True)
+        else:
+            self._publish_status()
+
+    # --- publishing ---------------------------------------------------------------------------
+    def _stamp(self) -> Any:
+        return convert.ns_to_stamp(int(round(self.sim.sim_time * 1e9)))
+
+    def _state_messages(self) -> dict[str, Any]:
+        """Message objects reused at every state tick (building messages costs more than
+        filling them in)."""
+        out: dict[str, Any] = {topics.CLOCK: self._types[topics.CLOCK]()}
+        for s in rig.SIDES:
+            js = self._types[topics.arm_joint_states(s)]()
+            js.name = rig.arm_joint_names(s)
+            out[topics.arm_joint_states(s)] = js
+            pose = self._types[topics.arm_eef_pose(s)]()
+            pose.header.frame_id = f"{s}_base"
+            out[topics.arm_eef_pose(s)] = pose
+            hs = self._types[topics.hand_joint_states(s)]()
+            hs.name = rig.hand_joint_names(s)
+            out[topics.hand_joint_states(s)] = hs
+            touch = self._types[topics.hand_touch(s)]()
+            touch.finger_names = list(rig.FINGERS)
+            touch.sensors_per_finger = rig.TOUCH_PER_FINGER
+            out[topics.hand_touch(s)] = touch
+        return out
+
+    def _publish_state(self) -> None:
+        stamp = self._stamp()
+        msgs = self._msgs
+        msgs[topics.CLOCK].clock = stamp
+        self.pubs[topics.CLOCK].publish(msgs[topics.CLOCK])
+        sim = self.sim
+        for s in rig.SIDES:
+            js = msgs[topics.arm_joint_states(s)]
+            js.header.stamp = stamp
+            js.position = sim.arm_q(s)
+            js.velocity = sim.arm_qd(s)
+            self.pubs[topics.arm_joint_states(s)].publish(js)
+            pose = msgs[topics.arm_eef_pose(s)]
+            pose.header.stamp = stamp
+            T = sim.eef_pose(s)
+            p, o = pose.pose.position, pose.pose.orientation
+            p.x, p.y, p.z = float(T[0, 3]), float(T[1, 3]), float(T[2, 3])
+            o.x, o.y, o.z, o.w = (float(v) for v in convert.matrix_to_quat(T[:3, :3]))
+            self.pubs[topics.arm_eef_pose(s)].publish(pose)
+            hs = msgs[topics.hand_joint_states(s)]
+            hs.header.stamp = stamp
+            hs.position = sim.hand_q(s)
+            self.pubs[topics.hand_joint_states(s)].publish(hs)
+            touch = msgs[topics.hand_touch(s)]
+            touch.header.stamp = stamp
+            touch.values = sim.touch(s)
+            self.pubs[topics.hand_touch(s)].publish(touch)
+
+    def _publish_cameras(self) -> None:
+        stamp = self._stamp()
+        for cam in self.cameras:
+            rgb, depth = self.sim.render(cam, depth=self.publish_depth)
+            fid = camera_frame_id(cam)
+            self.pubs[topics.camera_color(cam)].publish(
+                convert.numpy_to_image(rgb, "rgb8", stamp, fid))
+            if depth is not None:
+                self.pubs[topics.camera_depth(cam)].publish(
+                    convert.numpy_to_image(depth, "16UC1", stamp, fid))
+            info = self._types[topics.camera_info(cam)]()
+            info.header.stamp = stamp
+            info.header.frame_id = fid
+            h, w = rgb.shape[:2]
+            K = self.sim.camera_intrinsics(cam, h, w)
+            info.height, info.width = h, w
+            info.distortion_model = "plumb_bob"
+            info.d = [0.0] * 5
+            info.k = [float(v) for v in K.ravel()]
+            info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+            info.p = [float(K[0, 0]), 0.0, float(K[0, 2]), 0.0, 0.0, float(K[1, 1]),
+                      float(K[1, 2]), 0.0, 0.0, 0.0, 1.0, 0.0]
+            self.pubs[topics.camera_info(cam)].publish(info)
+
+    def _publish_objects(self) -> None:
+        TFMessage = self._types[topics.SIM_OBJECTS]  # noqa: N806
+        Transform = get_message("geometry_msgs/msg/TransformStamped")  # noqa: N806
+        stamp = self._stamp()
+        msg = TFMessage()
+        out = []
+        for name, (p, q) in self.sim.object_poses().items():
+            tf = Transform()
+            tf.header.stamp = stamp
+            tf.header.frame_id = "world"
+            tf.child_frame_id = name
+            tf.transform.translation.x, tf.transform.translation.y, tf.transform.translation.z = (
+                float(v) for v in p)
+            r = tf.transform.rotation
+            r.w, r.x, r.y, r.z = (float(v) for v in q)
+            out.append(tf)
+        msg.transforms = out
+        self.pubs[topics.SIM_OBJECTS].publish(msg)
+
+    def _publish_status(self, force: bool = False) -> None:
+        sim = self.sim
+        key = (sim.episode, sim.pickup, sim.success)
+        if not force and key == self._last_status:
+            return
+        self._last_status = key
+        msg = self._types[topics.SIM_TASK_STATUS]()
+        msg.header.stamp = self._stamp()
+        msg.task = sim.task.name
+        msg.seed = int(sim.seed)
+        msg.init = sim.init
+        msg.episode = int(sim.episode)
+        msg.pickup = bool(sim.pickup)
+        msg.success = bool(sim.success)
+        msg.elapsed = float(sim.time)
+        self.pubs[topics.SIM_TASK_STATUS].publish(msg)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return graph.run_node(SimBridge, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,91 @@
+"""hand_controller node: Quest grip and thumbstick -> Ability Hand joint targets for one hand.
+
+Wiring only; the mapping is :class:`hato_teleop.hand_mapping.HandMapper`. A timer at ``rate_hz``
+maps the newest controller input (the relative thumb mapping integrates once per tick), limits
+the change per tick (``max_step``, the authors' +-0.1 guard) and publishes. Without a fresh input
+the last command is held and nothing integrates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hato import graph, rig, topics
+from hato.graph import Node, ParameterDescriptor, convert
+from hato.graph.msgs import get_message
+from hato_teleop.hand_mapping import MAPPINGS, HandMapper
+from hato_teleop.messages import read_input
+
+JointState = get_message("sensor_msgs/msg/JointState")
+ControllerInput = get_message("hato_msgs/msg/ControllerInput")
+
+
+class HandController(Node):
+    def __init__(self, **kwargs):
+        super().__init__("hand_controller", **kwargs)
+        d = ParameterDescriptor
+        side = self.declare_parameter("side", "left", d(description="left | right")).value
+        rig.check_side(side)
+        mapping = self.declare_parameter("mapping", "relative", d(
+            description="thumb mapping: absolute (stick = position) | relative (stick "
+                        "integrates)")).value
+        if mapping not in MAPPINGS:
+            raise ValueError(f"parameter mapping must be one of {MAPPINGS}, got {mapping!r}")
+        grip_range = float(self.declare_parameter("grip_range", 110.0, d(
+            description="finger flexion at full grip (deg); 75 for pouring and serving")).value)
+        rate = float(self.declare_parameter("rate_hz", 30.0, d(description="command rate")).value)
+        gain = float(self.declare_parameter("relative_gain", 0.1, d(
+            description="relative mode: thumb change per tick at full stick (0..1)")).value)
+        self.max_step = float(self.declare_parameter("max_step", 0.1, d(
+            description="largest change of a normalised command per tick")).value)
+        self.input_timeout = float(self.declare_parameter("input_timeout", 0.25, d(
+            description="no controller input for this long (s) -> hold")).value)
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"parameter rate_hz must be positive, got {rate}")
+        if not (math.isfinite(self.max_step) and self.max_step > 0):
+            raise ValueError(f"parameter max_step must be positive, got {self.max_step}")
+        self.side = side
+        self.mapper = HandMapper(mapping, grip_range, gain=gain)
+        self.names = rig.hand_joint_names(side)
+        self.cmd = np.array(rig.HAND_RESET_NORM, dtype=float)
+        self.last_input: tuple[float, np.ndarray] | None = None
+        self.t_input = -math.inf
+        self.rejected = 0
+        name = topics.hand_joint_command(side)
+        self.pub = self.create_publisher(JointState, name, graph.topic_qos(name))
+        name = topics.quest_input(side)
+        self.create_subscription(ControllerInput, name, self.on_input, graph.topic_qos(name))
+        self.create_timer(1.0 / rate, self.tick)
+        self.get_logger().info(f"{side} hand, {mapping} thumb, grip range {grip_range} deg")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_input(self, msg) -> None:
+        try:
+            _trig, grip, stick = read_input(msg)
+        except ValueError as e:
+            self.rejected += 1
+            self.get_logger().warn(f"controller input rejected: {e}")
+            return
+        self.last_input = (grip, stick)
+        self.t_input = self._now()
+
+    def tick(self) -> None:
+        if self.last_input is not None and self._now() - self.t_input <= self.input_timeout:
+            grip, stick = self.last_input
+            target = self.mapper.command(grip, stick)
+            self.cmd = self.cmd + np.clip(target - self.cmd, -self.max_step, self.max_step)
+        deg = self.mapper.to_degrees(self.cmd)
+        self.pub.publish(convert.joint_state(self.names, np.deg2rad(deg),
+                                             stamp=self.get_clock().now().to_msg()))
+
+
+def main(args=None):
+    graph.run_node(HandController, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The ``hato`` command line."""

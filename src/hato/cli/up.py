@@ -1,0 +1,196 @@
+"""``hato up <role>``: start the node set of a role and supervise it (no launch files).
+
+One process per node by default (``--single-process`` runs them all in this one). Ctrl-C or
+SIGTERM stops every node: SIGTERM first (rclpy and hato nodes shut down cleanly on it),
+SIGKILL after a grace period. A node that
+dies is reported and the role exits non-zero, unless ``--restart`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from hato import roles
+
+GRACE_SEC = 4.0
+
+
+def _options(args: argparse.Namespace) -> roles.RoleOptions:
+    return roles.RoleOptions(
+        driver=args.driver, task=args.task, seed=args.seed, init=args.init, source=args.source,
+        real_time=not args.fast, cameras=not args.no_cameras, record=args.record,
+        output_dir=args.output_dir,
+    )
+
+
+def _extra_ros_args(args: argparse.Namespace) -> list[str]:
+    out: list[str] = []
+    for p in args.param or []:
+        out += ["-p", p]
+    return out
+
+
+class Supervisor:
+    def __init__(self, specs: list[roles.NodeSpec], args: argparse.Namespace) -> None:
+        self.specs = specs
+        self.args = args
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.restarts: dict[str, int] = {}
+        self.stopping = False
+
+    def _start(self, spec: roles.NodeSpec) -> None:
+        cmd = spec.command(sys.executable, self.args.params_file) + _extra_ros_args(self.args)
+        self.procs[spec.name] = subprocess.Popen(cmd, env=os.environ.copy())
+
+    def start(self) -> None:
+        for spec in self.specs:
+            self._start(spec)
+        width = max(len(s.name) for s in self.specs)
+        print(f"hato up {self.args.role}: {len(self.specs)} nodes "
+              f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})", flush=True)
+        for spec in self.specs:
+            print(f"  {spec.name:<{width}}  pid {self.procs[spec.name].pid:<7}  {spec.module}",
+                  flush=True)
+
+    def watch(self) -> int:
+        deadline = time.monotonic() + self.args.duration if self.args.duration else None
+        while True:
+            if deadline is not None and time.monotonic() >= deadline:
+                print(f"hato up: --duration {self.args.duration:g}s reached, stopping", flush=True)
+                return self.stop(0)
+            for spec in self.specs:
+                code = self.procs[spec.name].poll()
+                if code is None or self.stopping:
+                    continue
+                print(f"hato up: node {spec.name} exited with code {code}", file=sys.stderr,
+                      flush=True)
+                if self.args.restart and self.restarts.get(spec.name, 0) < self.args.max_restarts:
+                    self.restarts[spec.name] = self.restarts.get(spec.name, 0) + 1
+                    print(f"hato up: restarting {spec.name} "
+                          f"({self.restarts[spec.name]}/{self.args.max_restarts})", flush=True)
+                    time.sleep(0.5)
+                    self._start(spec)
+                    continue
+                return self.stop(code if code else 1)
+            time.sleep(0.2)
+
+    def stop(self, status: int) -> int:
+        self.stopping = True
+        live = [p for p in self.procs.values() if p.poll() is None]
+        for sig, wait in ((signal.SIGTERM, GRACE_SEC), (signal.SIGKILL, 2.0)):
+            for p in live:
+                if p.poll() is None:
+                    p.send_signal(sig)
+            end = time.monotonic() + wait
+            while time.monotonic() < end and any(p.poll() is None for p in live):
+                time.sleep(0.05)
+            live = [p for p in live if p.poll() is None]
+            if not live:
+                break
+        print("hato up: all nodes stopped", flush=True)
+        return status
+
+
+def _node_class(module_name: str):
+    from hato import graph
+
+    module = importlib.import_module(module_name)
+    cls = getattr(module, "NODE_CLASS", None)
+    if cls is None:
+        found = [c for _n, c in inspect.getmembers(module, inspect.isclass)
+                 if issubclass(c, graph.Node) and c is not graph.Node and c.__module__ == module_name]
+        if len(found) != 1:
+            raise RuntimeError(f"{module_name}: cannot tell which Node class to run in one process")
+        cls = found[0]
+    return cls
+
+
+def run_single_process(specs: list[roles.NodeSpec], args: argparse.Namespace) -> int:
+    from hato import graph
+
+    graph.init(args=[])
+    ex = graph.executors.MultiThreadedExecutor(num_threads=max(4, len(specs)))
+    nodes = []
+    try:
+        for spec in specs:
+            ros_args = spec.command("python", args.params_file)[3:] + _extra_ros_args(args)
+            nodes.append(_node_class(spec.module)(cli_args=ros_args))
+            ex.add_node(nodes[-1])
+        print(f"hato up {args.role}: {len(nodes)} nodes in one process: "
+              + ", ".join(s.name for s in specs), flush=True)
+        signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+        deadline = time.monotonic() + args.duration if args.duration else None
+        while graph.ok() and (deadline is None or time.monotonic() < deadline):
+            ex.spin_once(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        ex.shutdown()
+        for n in nodes:
+            close = getattr(n, "close", None)
+            if callable(close):
+                close()
+            n.destroy_node()
+        graph.shutdown()
+    return 0
+
+
+def up(args: argparse.Namespace) -> int:
+    specs = roles.build(args.role, _options(args))
+    if args.list:
+        for s in specs:
+            print(" ".join(s.command("python", args.params_file) + _extra_ros_args(args)))
+        return 0
+    if args.single_process:
+        return run_single_process(specs, args)
+    sup = Supervisor(specs, args)
+
+    def on_signal(signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        sup.start()
+        return sup.watch()
+    except KeyboardInterrupt:
+        return sup.stop(0)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    lines = "\n".join(f"  {name:<8} {doc}" for name, (_f, doc) in roles.ROLES.items())
+    p = sub.add_parser(
+        "up", help="start the node set of a role (sim, teleop, record, ...)",
+        description=f"Start and supervise the nodes of a role.\n\nroles:\n{lines}",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("role", choices=list(roles.ROLES))
+    p.add_argument("--driver", choices=roles.DRIVERS, default="sim",
+                   help="rig: MuJoCo simulation (sim) or the hardware drivers (hw)")
+    p.add_argument("--task", default="slippery_handover",
+                   help="sim task: slippery_handover, block_stacking, wine_pouring, steak_serving")
+    p.add_argument("--seed", type=int, default=0, help="sim seed of the first episode")
+    p.add_argument("--init", choices=["default", "rare"], default="default",
+                   help="sim initialisation")
+    p.add_argument("--source", choices=["oculus", "scripted", "replay"], default="scripted",
+                   help="quest_reader source: the Quest app over adb, the scripted operator, a bag")
+    p.add_argument("--record", action="store_true", help="add the recorder (teleop role)")
+    p.add_argument("--output-dir", default="data/bags", help="where the recorder writes bags")
+    p.add_argument("--fast", action="store_true",
+                   help="run the simulation as fast as possible (nodes follow /clock)")
+    p.add_argument("--no-cameras", action="store_true", help="do not render sim cameras")
+    p.add_argument("--params-file", help="a ROS 2 params file passed to every node")
+    p.add_argument("-p", "--param", action="append", metavar="[NODE:]NAME:=VALUE",
+                   help="a parameter for every node, or for NODE only (repeatable)")
+    p.add_argument("--single-process", action="store_true",
+                   help="run every node in this process (one DDS participant)")
+    p.add_argument("--restart", action="store_true", help="restart a node that dies")
+    p.add_argument("--max-restarts", type=int, default=5)
+    p.add_argument("--duration", type=float, help="stop the role after this many seconds")
+    p.add_argument("--list", action="store_true", help="print the node commands and exit")
+    p.set_defaults(func=up)

@@ -1,0 +1,165 @@
+"""The graph runtime: an rclpy-shaped API that is rclpy itself on a ROS 2 machine and runs on
+Eclipse Cyclone DDS (wire-compatible with rmw_cyclonedds_cpp) everywhere else.
+
+Node code imports only from here::
+
+    from hato import graph
+    from hato.graph import Node, ParameterDescriptor
+    from hato.graph.msgs import get_message
+
+``HATO_GRAPH_BACKEND`` (auto | rclpy | cyclonedds) picks the backend; see hato.graph.backend.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from typing import Any
+
+from hato.graph import backend, qos
+from hato.graph.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+    qos_profile_system_default,
+)
+
+if backend.name() == "rclpy":  # pragma: no cover - needs a ROS 2 install
+    import rclpy as _rclpy
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy import executors
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile  # noqa: F811
+
+    init = _rclpy.init
+    shutdown = _rclpy.shutdown
+    ok = _rclpy.ok
+    spin = _rclpy.spin
+    spin_once = _rclpy.spin_once
+    try_shutdown = _rclpy.try_shutdown
+    remove_ros_args = _rclpy.utilities.remove_ros_args
+else:
+    from hato.graph import executors
+    from hato.graph.args import remove_ros_args
+    from hato.graph.context import default_context as _ctx
+    from hato.graph.node import Node
+    from hato.graph.params import Parameter, ParameterDescriptor
+
+    _global_executor: Any = None
+
+    def init(args: list[str] | None = None, *, context: Any = None,
+             domain_id: int | None = None) -> None:
+        """Start the runtime: parse global ``--ros-args`` and pick the DDS domain."""
+        (context or _ctx).init(args, domain_id)
+
+    def ok(context: Any = None) -> bool:
+        return (context or _ctx).ok()
+
+    def shutdown(context: Any = None) -> None:
+        global _global_executor
+        if _global_executor is not None:
+            _global_executor.shutdown()
+            _global_executor = None
+        (context or _ctx).shutdown()
+
+    def try_shutdown(context: Any = None) -> None:
+        shutdown(context)
+
+    def _default_executor() -> Any:
+        global _global_executor
+        if _global_executor is None:
+            _global_executor = executors.SingleThreadedExecutor()
+        return _global_executor
+
+    def spin(node: Node, executor: Any = None) -> None:
+        ex = executor or _default_executor()
+        ex.add_node(node)
+        try:
+            ex.spin()
+        except executors.ExternalShutdownException:
+            pass
+        finally:
+            if node.executor is ex:
+                ex.remove_node(node)
+
+    def spin_once(node: Node, *, executor: Any = None, timeout_sec: float | None = None) -> None:
+        ex = executor or _default_executor()
+        ex.add_node(node)
+        try:
+            ex.spin_once(timeout_sec)
+        finally:
+            if node.executor is ex:
+                ex.remove_node(node)
+
+
+def topic_qos(topic_name: str) -> Any:
+    """The QoS profile the topic table gives ``topic_name``, for the active backend."""
+    from hato import topics
+
+    return qos.profile(topics.spec(topic_name).qos)
+
+
+def run_node(node_factory: Any, args: list[str] | None = None, *,
+             multithreaded: bool = False) -> int:
+    """Run one node as a program: init, spin until Ctrl-C or SIGTERM, clean up.
+
+    A node whose construction fails (a wrong parameter, a missing device) prints one clear line
+    and exits with status 2 instead of a traceback.
+    """
+    argv = list(sys.argv if args is None else args)
+    name = getattr(node_factory, "__name__", "node")
+    try:
+        init(args=argv)
+    except ValueError as exc:  # malformed --ros-args, a bad ROS_DOMAIN_ID
+        print(f"[FATAL] {name}: {exc}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
+    def on_term(signum, _frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, on_term)
+        # A node started in the background of a shell inherits an ignored SIGINT; take it back.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    node = None
+    status = 0
+    try:
+        try:
+            node = node_factory()
+        except KeyboardInterrupt:
+            node = None
+        except Exception as exc:  # noqa: BLE001 - the message is the interface here
+            print(f"[FATAL] {name}: {exc}", file=sys.stderr, flush=True)
+            status = 2
+        if node is not None:
+            ex = (executors.MultiThreadedExecutor() if multithreaded
+                  else executors.SingleThreadedExecutor())
+            ex.add_node(node)
+            try:
+                ex.spin()
+            except (KeyboardInterrupt, executors.ExternalShutdownException):
+                pass
+            finally:
+                ex.shutdown()
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if ok():
+            shutdown()
+    if status:
+        raise SystemExit(status)
+    return status
+
+
+__all__ = [
+    "DurabilityPolicy", "HistoryPolicy", "Node", "Parameter", "ParameterDescriptor", "QoSProfile",
+    "ReliabilityPolicy", "backend", "executors", "init", "ok", "qos", "qos_profile_sensor_data",
+    "qos_profile_system_default", "remove_ros_args", "run_node", "shutdown", "spin", "spin_once",
+    "topic_qos", "try_shutdown",
+]

@@ -1,0 +1,103 @@
+"""What ``hato node list`` and ``hato topic list`` see: the graph as the nodes announce it.
+
+Every node announces itself on ``ros_discovery_info`` (as every ROS 2 node does, so real rclpy
+nodes are listed too) and hato's runtime also shares each node's topics and types on
+``hato_graph_info``. Both are transient-local, so a fresh observer gets the current state at once.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from cyclonedds._clayer import ddspy_take
+from cyclonedds.core import InstanceState, SampleState, ViewState
+from cyclonedds.sub import DataReader
+
+from hato.graph import msgs
+from hato.graph.context import DISCOVERY_TOPIC, GRAPH_INFO_TOPIC, Context, dds_qos, delete_entity
+from hato.graph.qos import DurabilityPolicy, QoSProfile
+
+_ANY = SampleState.Any | ViewState.Any | InstanceState.Any
+_OBSERVER_QOS = QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclass
+class NodeView:
+    namespace: str
+    name: str
+    publishers: list[tuple[str, str]] = field(default_factory=list)
+    subscribers: list[tuple[str, str]] = field(default_factory=list)
+    hato: bool = False  # announced by hato's runtime (topics known)
+
+    @property
+    def fqn(self) -> str:
+        return f"{self.namespace.rstrip('/')}/{self.name}"
+
+
+@dataclass
+class GraphView:
+    nodes: dict[str, NodeView] = field(default_factory=dict)
+
+    def topics(self) -> dict[str, set[str]]:
+        """Topic name -> set of types seen for it."""
+        out: dict[str, set[str]] = {}
+        for n in self.nodes.values():
+            for topic, typ in n.publishers + n.subscribers:
+                out.setdefault(topic, set()).add(typ)
+        return out
+
+    def publishers_of(self, topic: str) -> list[NodeView]:
+        return [n for n in self.nodes.values() if any(t == topic for t, _ in n.publishers)]
+
+    def subscribers_of(self, topic: str) -> list[NodeView]:
+        return [n for n in self.nodes.values() if any(t == topic for t, _ in n.subscribers)]
+
+
+def observe(context: Context, seconds: float = 1.5) -> GraphView:
+    """Collect the announcements of every live process for ``seconds``."""
+    part = context.participant
+    readers = {}
+    for dds_name, tname in ((DISCOVERY_TOPIC, "rmw_dds_common/msg/ParticipantEntitiesInfo"),
+                            (GRAPH_INFO_TOPIC, "hato_msgs/msg/GraphInfo")):
+        readers[tname] = DataReader(part, context.topic(dds_name, tname),
+                                    qos=dds_qos(_OBSERVER_QOS, tname))
+    latest: dict[tuple[str, int], tuple[bytes, int]] = {}
+    deadline = time.monotonic() + seconds
+    try:
+        while time.monotonic() < deadline:
+            for tname, reader in readers.items():
+                got = ddspy_take(reader._ref, _ANY, 256)
+                if isinstance(got, int):
+                    continue
+                for data, info in got:
+                    key = (tname, info.publication_handle)
+                    if info.valid_data:
+                        latest[key] = data
+                    elif info.instance_state != InstanceState.Alive:
+                        latest.pop(key, None)
+            time.sleep(0.05)
+    finally:
+        for r in readers.values():
+            delete_entity(r)
+    own_gid = part.guid.bytes[:16]
+    view = GraphView()
+    for (tname, _handle), data in latest.items():
+        try:
+            msg = msgs.deserialize(data, tname)
+        except ValueError:
+            continue
+        if tname.startswith("rmw"):
+            if bytes(msg.gid.data) == own_gid:
+                continue
+            for ni in msg.node_entities_info_seq:
+                node = NodeView(ni.node_namespace, ni.node_name)
+                view.nodes.setdefault(node.fqn, node)
+        else:
+            for ep in msg.nodes:
+                node = NodeView(ep.node_namespace, ep.node_name,
+                                list(zip(ep.publisher_topics, ep.publisher_types, strict=False)),
+                                list(zip(ep.subscriber_topics, ep.subscriber_types, strict=False)),
+                                hato=True)
+                view.nodes[node.fqn] = node
+    return view

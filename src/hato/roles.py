@@ -1,0 +1,129 @@
+"""Roles: which nodes ``hato up <role>`` starts, with which parameters.
+
+A role is a short table of :class:`NodeSpec` rows built from the role options (driver, task,
+source, ...). ``driver`` swaps the rig: ``sim`` is the MuJoCo sim bridge, ``hw`` the UR5e,
+Ability Hand and RealSense drivers; nothing else in a role changes with it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hato.rig import CAMERAS, SIDES
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str  # node name (unique in the role)
+    module: str  # python module with main(args=None)
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def command(self, python: str, params_file: str | None = None,
+                extra: dict[str, Any] | None = None) -> list[str]:
+        cmd = [python, "-m", self.module, "--ros-args", "-r", f"__node:={self.name}"]
+        if params_file:
+            cmd += ["--params-file", params_file]
+        for key, value in {**self.params, **(extra or {})}.items():
+            cmd += ["-p", f"{key}:={_yaml_value(value)}"]
+        return cmd
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value if value and not any(c in value for c in " :#,[]{}") else f"'{value}'"
+    return repr(value)
+
+
+@dataclass
+class RoleOptions:
+    driver: str = "sim"  # sim | hw
+    task: str = "slippery_handover"
+    seed: int = 0
+    init: str = "default"
+    source: str = "scripted"  # quest_reader source: oculus | scripted | replay
+    real_time: bool = True
+    cameras: bool = True
+    record: bool = False
+    output_dir: str = "data/bags"
+    checkpoint: str = ""
+    server: str = "local"
+
+
+DRIVERS = ("sim", "hw")
+
+
+def rig_nodes(o: RoleOptions) -> list[NodeSpec]:
+    """The rig: the simulation, or the hardware drivers. Both speak the same topics."""
+    if o.driver == "sim":
+        return [NodeSpec("sim_bridge", "hato_sim.sim_bridge",
+                         {"task": o.task, "seed": o.seed, "init": o.init,
+                          "real_time": o.real_time, "cameras": o.cameras})]
+    if o.driver == "hw":
+        nodes = []
+        for side in SIDES:
+            nodes.append(NodeSpec(f"{side}_ur5e_driver", "hato_drivers.ur5e_driver", {"side": side}))
+            nodes.append(NodeSpec(f"{side}_hand_driver", "hato_drivers.ability_hand_driver",
+                                  {"side": side}))
+        for cam in CAMERAS:
+            nodes.append(NodeSpec(f"{cam}_camera", "hato_drivers.realsense_camera", {"camera": cam}))
+        return nodes
+    raise ValueError(f"driver must be one of {DRIVERS}, got {o.driver!r}")
+
+
+def _time(o: RoleOptions) -> dict[str, Any]:
+    """Nodes follow the simulation's /clock when it runs faster than real time."""
+    return {"use_sim_time": True} if o.driver == "sim" and not o.real_time else {}
+
+
+def teleop_nodes(o: RoleOptions) -> list[NodeSpec]:
+    nodes = [NodeSpec("quest_reader", "hato_teleop.quest_reader",
+                      {"source": o.source, "task": o.task, "seed": o.seed, **_time(o)})]
+    for side in SIDES:
+        nodes.append(NodeSpec(f"{side}_arm_ik_controller", "hato_teleop.arm_ik_controller",
+                              {"side": side, **_time(o)}))
+        nodes.append(NodeSpec(f"{side}_hand_controller", "hato_teleop.hand_controller",
+                              {"side": side, **_time(o)}))
+    return nodes
+
+
+def recorder_nodes(o: RoleOptions) -> list[NodeSpec]:
+    return [NodeSpec("recorder", "hato.recording.recorder_node",
+                     {"output_dir": o.output_dir, **_time(o)})]
+
+
+def _sim(o: RoleOptions) -> list[NodeSpec]:
+    if o.driver != "sim":
+        raise ValueError("the sim role runs the simulation; use driver 'sim'")
+    return rig_nodes(o)
+
+
+def _teleop(o: RoleOptions) -> list[NodeSpec]:
+    return rig_nodes(o) + teleop_nodes(o) + (recorder_nodes(o) if o.record else [])
+
+
+def _record(o: RoleOptions) -> list[NodeSpec]:
+    return rig_nodes(o) + teleop_nodes(o) + recorder_nodes(o)
+
+
+ROLES = {
+    "sim": (_sim, "the MuJoCo twin of the rig alone (sim bridge)"),
+    "teleop": (_teleop, "rig + Quest reader + IK arm controllers + hand controllers"),
+    "record": (_record, "teleop + the recorder (one rosbag2 per episode)"),
+}
+
+
+def build(role: str, options: RoleOptions) -> list[NodeSpec]:
+    try:
+        factory, _doc = ROLES[role]
+    except KeyError:
+        raise ValueError(f"unknown role {role!r}; roles: {', '.join(ROLES)}") from None
+    nodes = factory(options)
+    names = [n.name for n in nodes]
+    if len(set(names)) != len(names):
+        raise ValueError(f"role {role!r} has duplicate node names: {names}")
+    return nodes

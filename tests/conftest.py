@@ -1,0 +1,67 @@
+"""Shared fixtures. Graph tests each take their own ROS_DOMAIN_ID so their traffic never mixes
+with another test, a parallel test run or a running demo on the same machine."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
+
+REPO = Path(__file__).resolve().parents[1]
+_DOMAINS = range(120, 231)
+
+
+def _claim_domain() -> tuple[int, int]:
+    lock_dir = Path(tempfile.gettempdir()) / "hato-test-domains"
+    lock_dir.mkdir(exist_ok=True)
+    start = os.getpid() % len(_DOMAINS)
+    for k in range(len(_DOMAINS)):
+        dom = _DOMAINS[(start + k) % len(_DOMAINS)]
+        fd = os.open(lock_dir / f"{dom}.lock", os.O_CREAT | os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return dom, fd
+        except BlockingIOError:
+            os.close(fd)
+    raise RuntimeError("no free ROS domain id for the test")
+
+
+@pytest.fixture
+def graph_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
+    """A ROS domain id of this test's own, set in the environment (children inherit it)."""
+    dom, fd = _claim_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(dom))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("PYTHONUNBUFFERED", "1")
+    try:
+        yield dom
+    finally:
+        from hato import graph
+
+        if graph.ok():
+            graph.shutdown()
+        os.close(fd)
+
+
+@pytest.fixture
+def graph_context(graph_domain: int) -> Iterator[int]:
+    """An initialised runtime in this process, on the test's own domain."""
+    from hato import graph
+
+    graph.init(args=[], domain_id=graph_domain)
+    yield graph_domain
+    if graph.ok():
+        graph.shutdown()
+
+
+@pytest.fixture
+def python() -> str:
+    return sys.executable

@@ -1,0 +1,169 @@
+"""The whole MuJoCo rig: kinematics shared with pinocchio, mounting, hands, servos, touch."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hato import rig
+from hato.robot import ability_hand
+from hato.robot.model import arm_model
+from hato_sim import scripted
+
+
+def test_mujoco_tool_poses_match_pinocchio_over_random_configurations(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 0)
+    rng = np.random.default_rng(42)
+    for _ in range(50):
+        qs = {s: rng.uniform(rig.ARM_LOWER, rig.ARM_UPPER) for s in rig.SIDES}
+        for s in rig.SIDES:
+            sim.data.qpos[sim._arm_qadr[s]] = qs[s]
+        mujoco.mj_kinematics(sim.model, sim.data)
+        for s in rig.SIDES:
+            world = sim.base_pose(s) @ arm_model(s).fk(qs[s])
+            np.testing.assert_allclose(sim.tool_pose_world(s), world, atol=1e-9, rtol=0)
+            np.testing.assert_allclose(sim.eef_pose(s), arm_model(s).fk(qs[s]), atol=1e-9,
+                                       rtol=0)
+
+
+def test_reset_pose_puts_both_hands_above_the_table_in_front_of_the_robot(stacking_sim):
+    from hato_sim import layout
+
+    sim = stacking_sim
+    sim.reset("block_stacking", 0)
+    tx, ty = layout.TABLE_CENTER_XY
+    hx, hy, _ = layout.TABLE_HALF
+    for s in rig.SIDES:
+        np.testing.assert_allclose(sim.arm_q(s), rig.arm_reset_rad(s), atol=1e-6)
+        p = sim.palm_position(s)
+        assert abs(p[0] - tx) < hx and abs(p[1] - ty) < hy, f"{s} palm {p} is not over the table"
+        assert layout.TABLE_TOP_Z + 0.1 < p[2] < layout.TABLE_TOP_Z + 0.5
+        assert p[1] < rig.ARM_BASE_XYZ[s][1] - 0.3  # in front (-y) of its base
+    # the left arm's hand is on the left arm's side
+    assert sim.palm_position("left")[0] > sim.palm_position("right")[0]
+
+
+def test_hands_are_mirror_images(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 0)
+    m, d = sim.model, sim.data
+    def in_hand_frame(side, body):
+        h = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_hand")
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_{body}")
+        R = d.xmat[h].reshape(3, 3)
+        return R.T @ (d.xpos[b] - d.xpos[h])
+    for body in ("index_distal", "pinky_proximal", "thumb_distal", "middle_distal"):
+        left, right = in_hand_frame("left", body), in_hand_frame("right", body)
+        np.testing.assert_allclose(left, right * [-1, 1, 1], atol=1e-9)
+    # thumb and index on the same side, the thumb on +x of the left hand
+    assert in_hand_frame("left", "thumb_distal")[0] > 0 > in_hand_frame("right", "thumb_distal")[0]
+
+
+def test_arm_servo_follows_a_500hz_joint_stream_and_holds_still(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 1)
+    q0 = {s: sim.arm_q(s) for s in rig.SIDES}
+    amp = 0.3 * np.array([1.0, -1.0, 1.0, 1.0, 1.0, 1.0])  # shoulders lift: clear of the table
+    errs = []
+    for k in range(1, 1001):  # 2 s of a 0.5 Hz sine on every joint, streamed at 500 Hz
+        t = k * sim.timestep
+        for s in rig.SIDES:
+            sim.set_arm_targets(s, q0[s] + amp * np.sin(np.pi * t))
+        sim.step(1)
+        if k > 50:
+            errs.append(max(np.abs(sim.arm_q(s) - (q0[s] + amp * np.sin(np.pi * t))).max()
+                            for s in rig.SIDES))
+    assert max(errs) < 0.01, f"tracking error {max(errs):.4f} rad"
+    held = {s: sim.arm_q(s) for s in rig.SIDES}
+    sim.step(250)
+    for s in rig.SIDES:
+        np.testing.assert_allclose(sim.arm_q(s), held[s], atol=2e-3)
+        assert np.abs(sim.arm_qd(s)).max() < 0.01
+
+
+def test_arm_targets_are_rate_limited_and_checked(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 1)
+    q0 = sim.arm_q("left")
+    sim.set_arm_targets("left", q0 + 2.0)  # a 2 rad jump
+    sim.step(50)  # 0.1 s: at most pi * 0.1 rad of travel
+    assert np.abs(sim.arm_q("left") - q0).max() < np.pi * 0.1 + 0.02
+    with pytest.raises(ValueError, match="finite"):
+        sim.set_arm_targets("left", [0, 0, np.nan, 0, 0, 0])
+    with pytest.raises(ValueError, match="6 finite"):
+        sim.set_arm_targets("right", np.zeros(5))
+    with pytest.raises(ValueError, match="side"):
+        sim.set_arm_targets("middle", np.zeros(6))
+
+
+def test_pip_follows_the_four_bar_coupling_through_motion(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 2)
+    worst, mcp_seen = 0.0, []
+    for k in range(750):  # 1.5 s: open -> close -> open
+        g = 0.5 - 0.5 * np.cos(2 * np.pi * k / 750)
+        for s in rig.SIDES:
+            sim.set_hand_targets(s, [g, g, g, g, 0.5, 0.5], normalized=True)
+        sim.step(1)
+        for s in rig.SIDES:
+            mcp = sim.hand_sim_q(s)[:4]
+            worst = max(worst, np.abs(sim.pip_q(s) - rig.pip_from_mcp(mcp)).max())
+            mcp_seen.append(mcp[0])
+    assert max(mcp_seen) > 1.4 and min(mcp_seen) < 0.2  # the fingers really moved
+    assert worst < 0.02, f"PIP left the coupling by {worst:.4f} rad"
+
+
+def test_hand_state_is_in_hardware_units_and_tracks_commands(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 3)
+    target_deg = np.array([60.0, 30.0, 90.0, 10.0, 45.0, 100.0])
+    sim.set_hand_targets("right", np.deg2rad(target_deg))
+    sim.step(500)
+    np.testing.assert_allclose(np.rad2deg(sim.hand_q("right")), target_deg, atol=3.0)
+    # the rotator is positive in hardware units and negative on the sim joint
+    assert sim.hand_q("right")[5] > 0 > sim.hand_sim_q("right")[5]
+    # below the 5 degree floor the hand is commanded to the floor
+    sim.set_hand_targets("right", np.zeros(6))
+    sim.step(500)
+    np.testing.assert_allclose(np.rad2deg(sim.hand_q("right")), 5.0, atol=2.0)
+    with pytest.raises(ValueError, match="finite"):
+        sim.set_hand_targets("left", [0, 0, 0, 0, np.inf, 0])
+
+
+def test_hardware_and_sim_hand_maps_are_inverse():
+    hw = np.deg2rad(np.array([0.0, 55.0, 110.0, 20.0, 90.0, 120.0]))
+    sim = ability_hand.hardware_rad_to_sim(hw)
+    np.testing.assert_allclose(ability_hand.sim_to_hardware_rad(sim), hw, atol=1e-12)
+    lo, hi = rig.SIM_MCP_RANGE
+    np.testing.assert_allclose(sim[[0, 2, 4, 5]], [lo, hi, rig.SIM_THUMB_FLEXOR_RANGE[1],
+                                                   rig.SIM_THUMB_ROTATOR_RANGE[0]], atol=1e-12)
+
+
+def test_touch_idles_in_free_space_and_reads_contact_when_a_fingertip_presses_a_block(
+        stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 0)
+    for _ in range(5):
+        sim.step(20)
+        for s in rig.SIDES:
+            t = sim.touch(s)
+            assert t.dtype == np.uint16 and t.shape == (30,)
+            assert t.min() >= rig.TOUCH_IDLE_RANGE[0] and t.max() <= rig.TOUCH_IDLE_RANGE[1]
+    # Fingers straight down over the yellow block, then lower the hand until the tips press it.
+    p, _ = sim.object_poses()["yellow_block"]
+    top = p[2] + 0.035
+    palm = np.array([1.0, 0.0, 0.0])
+    for z, dur in ((0.25, 2.0), (0.21, 0.5), (0.195, 0.5), (0.185, 0.5)):
+        q = scripted.reach(sim, "left", scripted.look_down_pose(p + [0, 0, top - p[2] + z], palm))
+        scripted.move_arm(sim, "left", q, dur)
+        sim.step(50)
+        if sim.touch("left").max() > 1000:
+            break
+    t = sim.touch("left").reshape(5, 6)
+    assert t.max() > rig.TOUCH_CONTACT_THRESHOLD
+    pressed = np.argmax(t.max(axis=1))
+    assert rig.FINGERS[pressed] in ("index", "middle", "ring", "pinky")
+    # the other hand, in free space, still reads idle
+    assert sim.touch("right").max() <= rig.TOUCH_IDLE_RANGE[1]

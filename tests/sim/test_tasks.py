@@ -1,0 +1,223 @@
+"""Task detectors on constructed states, seeded resets, and each task's scene standing still."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hato import rig
+from hato_sim.layout import TABLE_TOP_Z
+from hato_sim.sim import Sim
+from hato_sim.tasks import (
+    STABLE_S,
+    TASKS,
+    BlockStacking,
+    SlipperyHandover,
+    Snapshot,
+    SteakServing,
+    TaskMonitor,
+    WinePouring,
+)
+
+UP = np.array([1.0, 0.0, 0.0, 0.0])
+STILL = np.zeros(3)
+
+
+def snap(pos, contacts=(), vel=None, quat=None, hands=((0.2, -0.4, 1.0), (-0.2, -0.4, 1.0))):
+    return Snapshot(
+        pos={k: np.asarray(v, float) for k, v in pos.items()},
+        quat={k: (quat or {}).get(k, UP) for k in pos},
+        linvel={k: np.asarray((vel or {}).get(k, STILL), float) for k in pos},
+        contacts={frozenset(c) for c in contacts},
+        hand_pos={"left_hand": np.asarray(hands[0], float),
+                  "right_hand": np.asarray(hands[1], float)},
+    )
+
+
+# --- slippery handover ------------------------------------------------------------------------
+
+def test_handover_detectors():
+    t = SlipperyHandover()
+    high = t.box_top + 0.2
+    on_box = {"object": (-0.16, -0.45, t.box_top + t.RADIUS)}
+    held = {"object": (0.0, -0.45, high)}
+    # resting on the box: nothing
+    s = snap(on_box, [("object", "box")])
+    assert not t.pickup_now(s) and not t.success_now(s)
+    # the giver holds it up: pickup, not success
+    s = snap(held, [("object", "right_hand")])
+    assert t.pickup_now(s) and not t.success_now(s)
+    # both hands on it (mid-handover): not yet
+    assert not t.success_now(snap(held, [("object", "right_hand"), ("object", "left_hand")]))
+    # the receiver alone holds it, hands apart: success
+    s = snap(held, [("object", "left_hand")])
+    assert t.pickup_now(s) and t.success_now(s)
+    # ... but not with the hands closer than 10 cm
+    close = ((0.0, -0.4, 1.0), (0.05, -0.4, 1.0))
+    assert not t.success_now(snap(held, [("object", "left_hand")], hands=close))
+    # ... nor while it is slipping out
+    assert not t.success_now(snap(held, [("object", "left_hand")], vel={"object": (0, 0, -0.3)}))
+    # dropped back onto the box while touching the receiver: not success
+    assert not t.success_now(snap(on_box, [("object", "left_hand"), ("object", "box")]))
+
+
+# --- block stacking ---------------------------------------------------------------------------
+
+def _stack(h, yellow=(0.1, -0.45), dz=0.0, dx=0.0):
+    y = np.array([yellow[0], yellow[1], TABLE_TOP_Z + h])
+    return {"yellow_block": y, "red_block": y + [dx, 0, 2 * h + dz],
+            "blue_block": y + [dx, 0, 4 * h + dz]}
+
+
+def test_stacking_detectors():
+    t = BlockStacking()
+    h = t.HALF
+    stacked = _stack(h)
+    assert t.success_now(snap(stacked, [("yellow_block", "table"), ("red_block", "yellow_block")]))
+    # still held by a hand: not released yet
+    assert not t.success_now(snap(stacked, [("red_block", "left_hand")]))
+    # the pile sits on the table beside the yellow block
+    beside = dict(stacked, red_block=stacked["yellow_block"] + [0.2, 0, 0],
+                  blue_block=stacked["yellow_block"] + [0.2, 0, 2 * h])
+    assert not t.success_now(snap(beside))
+    # hanging over the edge
+    assert not t.success_now(snap(_stack(h, dx=1.5 * h)))
+    # toppling
+    assert not t.success_now(snap(stacked, vel={"blue_block": (0.2, 0, 0)}))
+    # pickup: both moved blocks lifted off the table
+    lifted = dict(stacked, red_block=(-0.1, -0.45, TABLE_TOP_Z + h + 0.1),
+                  blue_block=(-0.1, -0.45, TABLE_TOP_Z + 3 * h + 0.1))
+    assert t.pickup_now(snap(lifted, [("red_block", "left_hand"), ("blue_block", "right_hand")]))
+    resting = dict(stacked, red_block=(-0.1, -0.45, TABLE_TOP_Z + h),
+                   blue_block=(-0.1, -0.45, TABLE_TOP_Z + 3 * h))
+    assert not t.pickup_now(snap(resting, [("red_block", "table")]))
+
+
+def test_stacking_success_in_physics_needs_the_pile_to_stay_put(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 4)
+    assert not sim.success and not sim.pickup
+    y, _ = sim.object_poses()["yellow_block"]
+    h = BlockStacking.HALF
+    sim.set_object_pose("red_block", y + [0, 0, 2 * h + 1e-3])
+    sim.set_object_pose("blue_block", y + [0.005, 0, 4 * h + 2e-3])
+    sim.step(int(0.2 / sim.timestep))
+    assert not sim.success  # not yet stable for long enough
+    sim.step(int((STABLE_S + 0.1) / sim.timestep))
+    assert sim.success
+    # knock the top block off: success goes away
+    sim.set_object_pose("blue_block", y + [0.25, 0.0, h + 1e-3])
+    sim.step(int(0.1 / sim.timestep))
+    assert not sim.success
+
+
+def test_rare_initialisation_turns_the_blocks(stacking_sim):
+    sim = stacking_sim
+    yaws = []
+    for seed in range(4):
+        sim.reset("block_stacking", seed, "rare")
+        q = sim.object_poses()["blue_block"][1]
+        yaws.append(abs(2 * np.arctan2(q[3], q[0])))
+        # the pile still stands after settling
+        assert sim.object_poses()["blue_block"][0][2] > TABLE_TOP_Z + 3 * BlockStacking.HALF - 0.01
+    assert max(yaws) > 0.5
+    sim.reset("block_stacking", 0, "default")
+    q = sim.object_poses()["blue_block"][1]
+    assert abs(2 * np.arctan2(q[3], q[0])) < 0.2
+    with pytest.raises(ValueError, match="initialisations"):
+        sim.reset("block_stacking", 0, "weird")
+
+
+# --- wine pouring and steak serving -----------------------------------------------------------
+
+def test_pouring_detectors():
+    t = WinePouring()
+    z = t.stool_top
+    cup = np.array([0.08, -0.45, z])
+    bottle = np.array([-0.08, -0.45, z])
+    beads_in_cup = {b: cup + [0.0, 0.0, 0.02] for b in t.bead_names()}
+    beads_in_bottle = {b: bottle + [0.0, 0.0, 0.05] for b in t.bead_names()}
+    standing = [("cup", "stool"), ("bottle", "stool")]
+    assert t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_cup}, standing))
+    assert not t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_bottle}, standing))
+    tipped = {"bottle": np.array([0.7071068, 0.7071068, 0.0, 0.0])}
+    assert not t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_cup}, standing,
+                                  quat=tipped))
+    assert not t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_cup},
+                                  [*standing, ("bottle", "right_hand")]))
+    up = {"cup": cup + [0, 0, 0.2], "bottle": bottle + [0, 0, 0.2], **beads_in_bottle}
+    assert t.pickup_now(snap(up, [("cup", "left_hand"), ("bottle", "right_hand")]))
+    assert not t.pickup_now(snap(up, [("cup", "left_hand")]))
+
+
+def test_serving_detectors():
+    t = SteakServing()
+    z = TABLE_TOP_Z
+    plate = np.array([-0.05, -0.6, z])
+    pos = {"plate": plate, "steak": plate + [0.02, 0, 0.02], "pan": np.array([0.17, -0.45, z]),
+           "spatula": np.array([-0.12, -0.45, z])}
+    assert t.success_now(snap(pos, [("steak", "plate")]))
+    assert not t.success_now(snap(pos, [("steak", "plate"), ("steak", "spatula")]))
+    off = dict(pos, steak=plate + [0.3, 0, 0.02])
+    assert not t.success_now(snap(off, [("steak", "table")]))
+    up = dict(pos, pan=pos["pan"] + [0, 0, 0.15], spatula=pos["spatula"] + [0, 0, 0.15])
+    assert t.pickup_now(snap(up, [("pan", "left_hand"), ("spatula", "right_hand")]))
+    assert not t.pickup_now(snap(pos, [("pan", "left_hand"), ("spatula", "right_hand")]))
+
+
+def test_monitor_latches_pickup_and_needs_success_to_hold():
+    t = SlipperyHandover()
+    mon = TaskMonitor(t)
+    held_by_giver = snap({"object": (0, -0.45, t.box_top + 0.2)}, [("object", "right_hand")])
+    on_box = snap({"object": (-0.16, -0.45, t.box_top + t.RADIUS)}, [("object", "box")])
+    received = snap({"object": (0, -0.45, t.box_top + 0.2)}, [("object", "left_hand")])
+    mon.update(held_by_giver, 0.0)
+    mon.update(on_box, 0.1)
+    assert mon.pickup and not mon.success  # pickup stays once seen
+    mon.update(received, 1.0)
+    mon.update(received, 1.0 + STABLE_S / 2)
+    assert not mon.success
+    mon.update(received, 1.0 + STABLE_S)
+    assert mon.success
+    mon.update(on_box, 2.0)
+    assert not mon.success
+
+
+# --- every task -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_seeded_reset_is_deterministic_and_the_scene_stands_still(task):
+    sim = Sim(task, 5, camera_height=60, camera_width=80)
+    try:
+        def run():
+            for k in range(100):
+                for s in rig.SIDES:
+                    sim.set_hand_targets(s, np.full(6, 0.3 * k / 100), normalized=True)
+                sim.step(2)
+            return ({n: p.copy() for n, (p, _) in sim.object_poses().items()},
+                    sim.arm_q("left"), sim.hand_q("right"), sim.touch("left"))
+        sim.reset(task, 5)
+        first = sim.object_poses()
+        a = run()
+        sim.reset(task, 5)
+        b = run()
+        for n in a[0]:
+            np.testing.assert_array_equal(a[0][n], b[0][n])
+        for x, y in zip(a[1:], b[1:], strict=True):
+            np.testing.assert_array_equal(x, y)
+        # nothing moved on its own: the objects rest where the randomiser put them
+        for n, (p, _) in sim.object_poses().items():
+            assert np.linalg.norm(p - first[n][0]) < 0.01, f"{n} drifted"
+        assert not sim.pickup and not sim.success
+        sim.reset(task, 6)
+        other = sim.object_poses()
+        assert any(np.linalg.norm(other[n][0] - first[n][0]) > 1e-3 for n in other)
+    finally:
+        sim.close()
+
+
+def test_unknown_task_and_bad_seed_are_rejected(stacking_sim):
+    with pytest.raises(ValueError, match="unknown task"):
+        stacking_sim.reset("juggling", 0)
+    with pytest.raises(ValueError, match="seed"):
+        stacking_sim.reset("block_stacking", -3)
