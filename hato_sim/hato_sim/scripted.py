@@ -62,32 +62,85 @@ def solve_ik(side: str, T_base: np.ndarray, q0: np.ndarray, iters: int = 200,
     return q, False
 
 
-# Seeds for IK from far away: the reset pose, and elbow-up top-down configurations.
-IK_SEEDS = (
-    np.array([-1.57, -1.9, 1.9, -1.57, -1.57, 0.0]),
-    np.array([1.57, -1.9, 1.9, -1.57, -1.57, 0.0]),
-    np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0]),
-    np.array([3.14, -1.2, 1.5, -1.9, -1.57, 0.0]),
+# Seeds for IK from far away: elbow-up configurations reaching along -x and +x of the base.
+IK_SEEDS = tuple(
+    np.array([pan, -1.57, lift_elbow, -1.57, -1.57, 0.0])
+    for pan in (0.0, np.pi, -np.pi / 2, np.pi / 2, -np.pi)
+    for lift_elbow in (1.57, 2.2, 1.0)
 )
+MIN_LINK_HEIGHT = 0.03  # elbow and wrists stay this far above the table top
+
+
+def _elbow_up(sim, side: str, q: np.ndarray) -> bool:
+    """A solution that keeps the upper arm above horizontal and the links above the table."""
+    from hato_sim.layout import TABLE_TOP_Z
+
+    lift = (q[1] + np.pi) % (2 * np.pi) - np.pi
+    if not -np.pi <= lift <= 0.0:
+        return False
+    m = arm_model(side)
+    pin.forwardKinematics(m.model, m.data, q)
+    base = sim.base_pose(side)
+    for j in range(3, m.model.njoints):  # elbow, wrist 1..3 joint origins
+        z = (base @ np.append(m.data.oMi[j].translation, 1.0))[2]
+        if z < TABLE_TOP_Z + MIN_LINK_HEIGHT:
+            return False
+    return True
 
 
 def reach(sim, side: str, T_hand_world: np.ndarray, seed: np.ndarray | None = None) -> np.ndarray:
-    """Joint vector that puts the hand frame at ``T_hand_world``; the nearest of several tries."""
+    """Elbow-up joint vector that puts the hand frame at ``T_hand_world``, nearest to ``seed``."""
     T_base = np.linalg.inv(sim.base_pose(side)) @ flange_pose_for_hand(side, T_hand_world)
     q_now = sim.arm_q(side) if seed is None else np.asarray(seed, dtype=float)
     best = None
     for s0 in (q_now, *IK_SEEDS):
         q, ok = solve_ik(side, T_base, s0)
-        if ok:
-            q = q_now + (q - q_now + np.pi) % (2 * np.pi) - np.pi  # nearest equivalent angles
-            q = np.clip(q, rig.ARM_LOWER, rig.ARM_UPPER)
-            if best is None or np.abs(q - q_now).sum() < np.abs(best - q_now).sum():
-                best = q
-            if s0 is q_now:
-                break
+        if not ok:
+            continue
+        q = q_now + (q - q_now + np.pi) % (2 * np.pi) - np.pi  # nearest equivalent angles
+        if np.any(q < rig.ARM_LOWER) or np.any(q > rig.ARM_UPPER) or not _elbow_up(sim, side, q):
+            continue
+        if best is None or np.abs(q - q_now).sum() < np.abs(best - q_now).sum():
+            best = q
+        if s0 is q_now:
+            break  # a solution next to where the arm is: no need to look further
     if best is None:
-        raise RuntimeError(f"no IK solution for the {side} hand at {T_hand_world[:3, 3]}")
+        raise RuntimeError(f"no elbow-up IK solution for the {side} hand at {T_hand_world[:3, 3]}")
     return best
+
+
+def _slerp_pose(T0: np.ndarray, T1: np.ndarray, a: float) -> np.ndarray:
+    M0 = pin.SE3(T0[:3, :3], T0[:3, 3])
+    M1 = pin.SE3(T1[:3, :3], T1[:3, 3])
+    return (M0 * pin.exp6(a * pin.log6(M0.actInv(M1)))).homogeneous
+
+
+def hand_pose_world(sim, side: str) -> np.ndarray:
+    """Current pose of the hand frame in the world."""
+    T = sim.tool_pose_world(side).copy()
+    T[:3, :3] = T[:3, :3] @ hand_to_flange(side)
+    return T
+
+
+def move_hands(sim, targets: dict, duration: float, hands: dict | None = None,
+               rate_hz: float = 100.0) -> None:
+    """Move hands along straight Cartesian paths to ``targets`` (side -> world hand pose),
+    solving IK at every command like a teleop stream; ``hands`` holds normalised hand commands."""
+    start = {s: hand_pose_world(sim, s) for s in targets}
+    q = {s: sim.arm_q(s) for s in targets}
+    n = max(1, int(round(duration * rate_hz)))
+    per = max(1, int(round(1.0 / (rate_hz * sim.timestep))))
+    for k in range(1, n + 1):
+        a = k / n
+        a = a * a * (3 - 2 * a)
+        for s, T in targets.items():
+            Tb = np.linalg.inv(sim.base_pose(s)) @ flange_pose_for_hand(
+                s, _slerp_pose(start[s], T, a))
+            q[s], _ = solve_ik(s, Tb, q[s], iters=50)
+            sim.set_arm_targets(s, q[s])
+        for s, h in (hands or {}).items():
+            sim.set_hand_targets(s, h, normalized=True)
+        sim.step(per)
 
 
 def move_arm(sim, side: str, q_goal: np.ndarray, duration: float, rate_hz: float = 100.0,

@@ -18,6 +18,7 @@ import numpy as np
 from hato import graph, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
+from hato_sim import fastmsg
 from hato_sim.sim import Sim
 from hato_sim.tasks import TASKS
 
@@ -84,7 +85,7 @@ class SimBridge(Node):
             self.pubs[name] = self.create_publisher(get_message(topics.spec(name).type), name,
                                                     graph.topic_qos(name))
         self._types = {n: get_message(topics.spec(n).type) for n in self.pubs}
-        self._msgs = self._state_messages()
+        self._tpl = self._state_templates()
         # --- subscriptions: exactly the rig's command rows ----------------------------------
         self.last_arm_cmd: dict[str, float | None] = {s: None for s in rig.SIDES}
         self.commands_received = {s: 0 for s in rig.SIDES}
@@ -208,53 +209,48 @@ class SimBridge(Node):
     def _stamp(self) -> Any:
         return convert.ns_to_stamp(int(round(self.sim.sim_time * 1e9)))
 
-    def _state_messages(self) -> dict[str, Any]:
-        """Message objects reused at every state tick (building messages costs more than
-        filling them in)."""
-        out: dict[str, Any] = {topics.CLOCK: self._types[topics.CLOCK]()}
+    def _state_templates(self) -> dict[str, fastmsg.CdrTemplate]:
+        """Pre-serialised state messages (filling in numbers is much cheaper than building and
+        serialising nine messages per tick)."""
+        out = {topics.CLOCK: fastmsg.clock_template()}
         for s in rig.SIDES:
-            js = self._types[topics.arm_joint_states(s)]()
-            js.name = rig.arm_joint_names(s)
-            out[topics.arm_joint_states(s)] = js
-            pose = self._types[topics.arm_eef_pose(s)]()
-            pose.header.frame_id = f"{s}_base"
-            out[topics.arm_eef_pose(s)] = pose
-            hs = self._types[topics.hand_joint_states(s)]()
-            hs.name = rig.hand_joint_names(s)
-            out[topics.hand_joint_states(s)] = hs
-            touch = self._types[topics.hand_touch(s)]()
-            touch.finger_names = list(rig.FINGERS)
-            touch.sensors_per_finger = rig.TOUCH_PER_FINGER
-            out[topics.hand_touch(s)] = touch
+            out[topics.arm_joint_states(s)] = fastmsg.joint_state_template(
+                rig.arm_joint_names(s), with_velocity=True)
+            out[topics.arm_eef_pose(s)] = fastmsg.pose_stamped_template(f"{s}_base")
+            out[topics.hand_joint_states(s)] = fastmsg.joint_state_template(
+                rig.hand_joint_names(s), with_velocity=False)
+            out[topics.hand_touch(s)] = fastmsg.touch_template(list(rig.FINGERS),
+                                                               rig.TOUCH_PER_FINGER)
         return out
 
     def _publish_state(self) -> None:
-        stamp = self._stamp()
-        msgs = self._msgs
-        msgs[topics.CLOCK].clock = stamp
-        self.pubs[topics.CLOCK].publish(msgs[topics.CLOCK])
-        sim = self.sim
+        sec, nsec = divmod(int(round(self.sim.sim_time * 1e9)), 1_000_000_000)
+        tpl, pubs, sim = self._tpl, self.pubs, self.sim
+        clock = tpl[topics.CLOCK]
+        clock.set_stamp(sec, nsec, "clock")
+        pubs[topics.CLOCK].publish(clock.bytes())
         for s in rig.SIDES:
-            js = msgs[topics.arm_joint_states(s)]
-            js.header.stamp = stamp
-            js.position = sim.arm_q(s)
-            js.velocity = sim.arm_qd(s)
-            self.pubs[topics.arm_joint_states(s)].publish(js)
-            pose = msgs[topics.arm_eef_pose(s)]
-            pose.header.stamp = stamp
+            t = tpl[topics.arm_joint_states(s)]
+            t.set_stamp(sec, nsec)
+            t["position"] = sim.arm_q(s)
+            t["velocity"] = sim.arm_qd(s)
+            pubs[topics.arm_joint_states(s)].publish(t.bytes())
+            t = tpl[topics.arm_eef_pose(s)]
+            t.set_stamp(sec, nsec)
             T = sim.eef_pose(s)
-            p, o = pose.pose.position, pose.pose.orientation
-            p.x, p.y, p.z = float(T[0, 3]), float(T[1, 3]), float(T[2, 3])
-            o.x, o.y, o.z, o.w = (float(v) for v in convert.matrix_to_quat(T[:3, :3]))
-            self.pubs[topics.arm_eef_pose(s)].publish(pose)
-            hs = msgs[topics.hand_joint_states(s)]
-            hs.header.stamp = stamp
-            hs.position = sim.hand_q(s)
-            self.pubs[topics.hand_joint_states(s)].publish(hs)
-            touch = msgs[topics.hand_touch(s)]
-            touch.header.stamp = stamp
-            touch.values = sim.touch(s)
-            self.pubs[topics.hand_touch(s)].publish(touch)
+            for k, f in enumerate("xyz"):
+                t[f"pose.position.{f}"] = T[k, 3]
+            for f, v in zip("xyzw", convert.matrix_to_quat(T[:3, :3]), strict=True):
+                t[f"pose.orientation.{f}"] = v
+            pubs[topics.arm_eef_pose(s)].publish(t.bytes())
+            t = tpl[topics.hand_joint_states(s)]
+            t.set_stamp(sec, nsec)
+            t["position"] = sim.hand_q(s)
+            pubs[topics.hand_joint_states(s)].publish(t.bytes())
+            t = tpl[topics.hand_touch(s)]
+            t.set_stamp(sec, nsec)
+            t["values"] = sim.touch(s)
+            pubs[topics.hand_touch(s)].publish(t.bytes())
 
     def _publish_cameras(self) -> None:
         stamp = self._stamp()

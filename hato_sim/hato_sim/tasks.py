@@ -128,9 +128,9 @@ class SlipperyHandover(Task):
     name = "slippery_handover"
     objects = ("object",)
     giver, receiver = "right_hand", "left_hand"
-    BOX_HALF = (0.07, 0.07, 0.05)
+    BOX_HALF = (0.10, 0.06, 0.05)
     BOX_XY = (WORKSPACE_CENTER[0] - 0.16, WORKSPACE_CENTER[1])
-    RADIUS, HALF_LEN = 0.022, 0.06  # a capsule the size of a banana's body
+    RADIUS, HALF_LEN = 0.022, 0.08  # a capsule about the size of a banana
     HANDS_APART_M = 0.10
 
     @property
@@ -156,7 +156,7 @@ class SlipperyHandover(Task):
         bx, by = self.BOX_XY
         x = bx + rng.uniform(-0.02, 0.02)
         y = by + rng.uniform(-0.02, 0.02)
-        yaw = rng.uniform(-0.4, 0.4) + math.pi / 2  # long axis roughly along the table depth
+        yaw = rng.uniform(-0.3, 0.3)  # long axis roughly across the table, between the hands
         return {"object": _pose([x, y, self.box_top + self.RADIUS + 1e-4], yaw)}
 
     def _off_support(self, s: Snapshot) -> bool:

@@ -351,7 +351,7 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     down = np.array([0.0, 0.0, -1.0])
     end_off = 0.035 + rng.uniform(-0.005, 0.005)
     above = 0.09 + rng.uniform(-0.01, 0.02)
-    palm_in = 0.03 + rng.uniform(-0.004, 0.004)
+    palm_in = -0.026 + rng.uniform(-0.003, 0.003)
     lift_to = np.array([rng.uniform(-0.04, 0.02), -0.48 + rng.uniform(-0.03, 0.03),
                         1.02 + rng.uniform(-0.02, 0.03)])
 
@@ -362,8 +362,9 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     def right_grasp(dz: float) -> Target:
         def f(o: OperatorObservation) -> np.ndarray:
             fd = fingers_dir("right")
-            # The object goes under the palm, just behind the finger roots: the fingers wrap
-            # it from the front, the thumb from behind.
+            # A pinch under the palm: the object a little ahead of the grasp centre, so the
+            # thumb swings down behind it and the finger tips press it from the front, both
+            # near its equator (it lies on the box: nothing can get under it).
             p = _pos(o.objects["object"]) + end_off * axis + palm_in * fd + [0.0, 0.0, dz]
             return hand_frame(fd, down, p)
         return f
@@ -400,22 +401,22 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         out[:3, 3] += [0.02, 0.0, 0.02]
         return out
 
-    thumb_rot = float(rng.uniform(0.7, 0.8))
-    grip_r = float(rng.uniform(0.9, 1.0))
-    grip_l = float(rng.uniform(0.9, 1.0))
+    thumb_rot = float(rng.uniform(0.55, 0.65))
+    grip_r = float(rng.uniform(0.55, 0.65))
+    grip_l = float(rng.uniform(0.55, 0.65))
     R, L = "right", "left"
     return [
         Phase("reach", 1.4, {R: ArmAction(right_grasp(above), grip=0.0, thumb=(0.0, 0.0))}),
-        Phase("descend", 0.9, {R: ArmAction(right_grasp(0.004), correct=False)}, settle=0.15),
-        Phase("grasp", 0.6, {R: ArmAction(None, grip=grip_r, thumb=(1.0, thumb_rot))},
+        Phase("descend", 0.9, {R: ArmAction(right_grasp(0.003), correct=False)}, settle=0.15),
+        Phase("grasp", 0.6, {R: ArmAction(None, grip=grip_r, thumb=(0.0, thumb_rot))},
               settle=0.3),
         Phase("lift", 1.2, {R: ArmAction(carried, correct=False)}, settle=0.2),
         Phase("receive_reach", 1.4, {L: ArmAction(left_at(above), grip=0.0, thumb=(0.0, 0.0))}),
-        Phase("receive_descend", 0.8, {L: ArmAction(left_at(0.004), correct=False)},
+        Phase("receive_descend", 0.8, {L: ArmAction(left_at(0.003), correct=False)},
               settle=0.15),
-        Phase("receive_grasp", 0.6, {L: ArmAction(None, grip=grip_l, thumb=(1.0, thumb_rot))},
+        Phase("receive_grasp", 0.6, {L: ArmAction(None, grip=grip_l, thumb=(0.0, thumb_rot))},
               settle=0.2),
-        Phase("release", 0.5, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.5))}, settle=0.2),
+        Phase("release", 0.5, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.0))}, settle=0.2),
         Phase("retreat", 1.0, {R: ArmAction(right_away, correct=False),
                                L: ArmAction(left_keep, correct=False)}, settle=1.2),
     ]

@@ -182,3 +182,33 @@ def test_existing_output_is_not_overwritten(make_episode, typestore, tmp_path):
     assert (out / "precious").exists()
     build.build_dataset([bag], out, _cfg(), typestore=typestore, progress=False, overwrite=True)
     assert not (out / "precious").exists() and (out / "meta.json").exists()
+
+
+def test_missing_camera_is_named(make_episode, typestore):
+    bag = make_episode(duration_s=1.0, cameras=("head",))
+    with pytest.raises(Exception, match="left_wrist"):
+        build.extract_episode(bag, _cfg(), typestore)
+    res = build.extract_episode(bag, _cfg(cameras=("head",)), typestore)
+    assert res.steps_kept > 5 and "rgb_left_wrist" not in res.arrays
+
+
+def test_malformed_message_skips_the_bag(make_episode, typestore, tmp_path):
+    import shutil
+
+    from rosbags.rosbag2 import Reader, Writer
+
+    src = make_episode(duration_s=1.0)
+    dst = tmp_path / "bags" / "malformed"
+    with Reader(src) as r, Writer(dst, version=9) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=typestore)
+                 for c in r.connections}
+        for k, (c, stamp, raw) in enumerate(r.messages()):
+            if c.topic == topics.arm_joint_states("left") and k > 50:
+                raw = raw[:10]
+            w.write(conns[c.id], stamp, raw)
+    shutil.copy(src / "episode.json", dst / "episode.json")
+    said: list[str] = []
+    report = build.build_dataset([src, dst], tmp_path / "ds", _cfg(), typestore=typestore,
+                                 progress=False, report=said.append)
+    assert report.episodes == 1 and [s["bag"] for s in report.skipped] == [str(dst)]
+    assert any("malformed" in line for line in said)

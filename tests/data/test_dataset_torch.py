@@ -157,3 +157,19 @@ def test_unfinished_dataset_is_refused(tmp_path):
     (tmp_path / "data").mkdir()
     with pytest.raises(FileNotFoundError, match="meta.json"):
         dataset.load(tmp_path)
+
+
+def test_pickles_without_copying_arrays_and_subset_stats(built):
+    import pickle
+
+    ds = dataset.HatoDataset(built, "train", subset=2)
+    blob = pickle.dumps(ds)
+    assert len(blob) < 200_000  # the image arrays alone are several MB
+    clone = pickle.loads(blob)
+    a, b = ds[3], clone[3]
+    assert torch.equal(a["action"], b["action"])
+    assert torch.equal(a["obs"]["rgb_head"], b["obs"]["rgb_head"])
+    n = built.compute_normalizer(ds.episode_ids)
+    rows = built.rows_of(ds.episode_ids)
+    y = n.normalize("arm_joints", np.asarray(built.arrays["arm_joints"][rows]))
+    assert np.isclose(y.min(), -1) and np.isclose(y.max(), 1)

@@ -168,3 +168,53 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         [sys.executable, "-m", "hato.cli.main", "bag", "info", str(third), "--json"],
         capture_output=True, text=True, timeout=60).stdout)
     assert info["metadata"]["success_marked"] is False
+
+
+def test_recorder_node_killed_mid_episode_is_repairable(recorder, typestore):
+    import os
+    import signal
+
+    from hato import graph
+    from hato.graph import convert
+    from hato.graph.msgs import get_message
+
+    out, proc = recorder
+    graph.init(args=[])
+    node = graph.Node("recorder_kill_driver")
+    try:
+        js_pub = node.create_publisher(get_message("sensor_msgs/msg/JointState"),
+                                       topics.arm_joint_states("left"),
+                                       graph.topic_qos(topics.arm_joint_states("left")))
+        cmd_pub = node.create_publisher(get_message("std_msgs/msg/String"),
+                                        topics.RECORDER_COMMAND,
+                                        graph.topic_qos(topics.RECORDER_COMMAND))
+        status: list = []
+        node.create_subscription(get_message("hato_msgs/msg/RecorderStatus"),
+                                 topics.RECORDER_STATUS, status.append,
+                                 graph.topic_qos(topics.RECORDER_STATUS))
+
+        def spin():
+            graph.spin_once(node, timeout_sec=0.01)
+
+        assert _wait(lambda: cmd_pub.get_subscription_count() > 0 and status, 30, spin)
+        msg = get_message("std_msgs/msg/String")()
+        msg.data = "start"
+        cmd_pub.publish(msg)
+        assert _wait(lambda: status[-1].recording, 10, spin)
+        path = Path(status[-1].path)
+        for i in range(300):  # 3 s at 100 Hz
+            js_pub.publish(convert.joint_state(rig.arm_joint_names("left"), [float(i)] * 6))
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        node.destroy_node()
+        graph.shutdown()
+    assert not (path / "metadata.yaml").exists()
+    summary = bags.repair_bag(path, typestore)
+    with Reader(path) as r:
+        values = [int(typestore.deserialize_cdr(raw, c.msgtype).position[0])
+                  for c, _, raw in r.messages() if c.topic == topics.arm_joint_states("left")]
+    assert values == list(range(len(values)))
+    assert len(values) >= 150  # flushed every second: at most ~1 s of the 3 s lost
+    assert summary["messages"] >= len(values)

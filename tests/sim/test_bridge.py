@@ -169,3 +169,36 @@ def test_bridge_rejects_bad_parameters(graph_context):
         SimBridge(parameter_overrides=[Parameter("cameras", value=["nose"])])
     with pytest.raises(ValueError, match="state_hz"):
         SimBridge(parameter_overrides=[Parameter("state_hz", value=-1.0)])
+
+
+def test_pre_serialised_state_messages_equal_ordinary_serialisation():
+    from hato.graph import msgs
+    from hato_sim import fastmsg
+
+    names = rig.arm_joint_names("left")
+    t = fastmsg.joint_state_template(names, with_velocity=True)
+    t.set_stamp(12, 345678901)
+    t["position"] = np.arange(6) * 0.1
+    t["velocity"] = -np.arange(6) * 0.2
+    m = convert.joint_state(names, np.arange(6) * 0.1, -np.arange(6) * 0.2,
+                            stamp=convert.ns_to_stamp(12_345_678_901))
+    assert t.bytes() == msgs.serialize(m, "sensor_msgs/msg/JointState")
+
+    tt = fastmsg.touch_template(list(rig.FINGERS), rig.TOUCH_PER_FINGER)
+    tt.set_stamp(1, 2)
+    tt["values"] = np.arange(30, dtype=np.uint16) * 100
+    back = msgs.deserialize(tt.bytes(), "hato_msgs/msg/TouchArray")
+    assert list(back.values) == list(range(0, 3000, 100))
+    assert list(back.finger_names) == list(rig.FINGERS) and back.header.stamp.nanosec == 2
+
+    T = np.eye(4)
+    T[:3, 3] = [0.1, -0.2, 0.3]
+    tp = fastmsg.pose_stamped_template("right_base")
+    tp.set_stamp(3, 4)
+    for k, f in enumerate("xyz"):
+        tp[f"pose.position.{f}"] = T[k, 3]
+    for f, v in zip("xyzw", convert.matrix_to_quat(T[:3, :3]), strict=True):
+        tp[f"pose.orientation.{f}"] = v
+    assert tp.bytes() == msgs.serialize(convert.pose_stamped(T, "right_base",
+                                                             convert.ns_to_stamp(3_000_000_004)),
+                                        "geometry_msgs/msg/PoseStamped")

@@ -54,7 +54,8 @@ def find_bags(paths: Iterable[Path | str]) -> list[Path]:
         if is_bag_dir(p):
             out.append(p)
         elif p.is_dir():
-            out.extend(sorted(c for c in p.iterdir() if is_bag_dir(c)))
+            out.extend(sorted(c for c in p.iterdir()
+                              if not c.name.startswith(".") and is_bag_dir(c)))
         else:
             raise BagError(f"{p}: not a rosbag2 directory")
     return out

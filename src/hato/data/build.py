@@ -342,6 +342,10 @@ def extract_episode(path: Path | str, cfg: BuildConfig, typestore: Any = None) -
             pending[f] = (conn, stamp, raw)
         for f, (pconn, pstamp, praw) in pending.items():
             emit(f, pconn, pstamp, praw, None)
+        silent = sorted(img_fields[f] for f in img_fields if f not in pending)
+        if silent:
+            raise bags.BagError(f"{path}: no messages on {silent} (use --cameras/--fields to "
+                                "build without them)")
         if img_fields:
             ok = np.all(np.stack([img_ok[f] for f in img_fields]), axis=0)
             if not np.all(ok):
@@ -427,9 +431,10 @@ def build_dataset(
         for p in it:
             try:
                 res = extract_episode(p, cfg, typestore)
-            except (bags.BagError, ValueError, KeyError, OSError) as e:
-                say(f"skipped {p}: {e}")
-                skipped.append({"bag": str(p), "reason": str(e)})
+            except Exception as e:  # noqa: BLE001 - any broken bag is reported and skipped
+                reason = str(e) if isinstance(e, bags.BagError) else f"{type(e).__name__}: {e}"
+                say(f"skipped {p}: {reason}")
+                skipped.append({"bag": str(p), "reason": reason})
                 continue
             total_bytes += res.bytes_read
             if res.steps_kept == 0:

@@ -37,6 +37,31 @@ class HatoData:
     def cameras(self) -> list[str]:
         return self.meta["cameras"]
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the arrays (DataLoader workers re-map the files, never copy them)."""
+        state = dict(self.__dict__)
+        state["arrays"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        specs = {f: (tuple(s["shape"]), s["dtype"]) for f, s in self.meta["fields"].items()}
+        self.arrays = open_arrays(self.root, specs, self.meta["num_steps"])
+
+    def rows_of(self, episode_ids: Sequence[int]) -> np.ndarray:
+        """Absolute step indices of the given episodes."""
+        parts = [np.arange(self.episode_slice(e).start, self.episode_slice(e).stop)
+                 for e in episode_ids]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+    def compute_normalizer(self, episode_ids: Sequence[int]) -> Normalizer:
+        """Statistics of other episodes than the stored training split (e.g. a subset)."""
+        rows = self.rows_of(episode_ids)
+        if rows.size == 0:
+            raise ValueError("no steps in the given episodes")
+        fields = [f for f in (*LOWDIM, "action") if f in self.arrays]
+        return Normalizer.compute({f: np.asarray(self.arrays[f][rows]) for f in fields})
+
     def episode_slice(self, i: int) -> slice:
         e = self.episodes[i]
         return slice(e["start"], e["start"] + e["length"])

@@ -112,7 +112,7 @@ class Executor:
         if self._guard is not None:
             self._guard.set(False)
 
-    def _ready_work(self) -> list:
+    def _ready_messages(self) -> list:
         work = []
         for sub in self._subscriptions():
             if sub.busy:
@@ -120,10 +120,11 @@ class Executor:
             samples = sub.take()
             if samples:
                 work.append((sub, samples))
-        for t in self._timers():
-            if not t.busy and t.is_ready():
-                work.append((t, None))
         return work
+
+    def _ready_timers(self) -> list:
+        # Checked after the messages ran, so a /clock message moves simulated time first.
+        return [(t, None) for t in self._timers() if not t.busy and t.is_ready()]
 
     def _check_ok(self) -> None:
         if not self.context.ok() or self._shutdown:
@@ -135,7 +136,8 @@ class Executor:
         self._wait(timeout_sec)
         if not self.context.ok():
             return
-        self._run(self._ready_work())
+        self._run(self._ready_messages())
+        self._run(self._ready_timers())
 
     def spin(self) -> None:
         while self.context.ok() and not self._shutdown:

@@ -82,6 +82,8 @@ class Publisher:
                 )
             data = msgs.serialize(msg, self.type_name)
         ret = ddspy_write(self._writer._ref, pad4(data))
+        if ret == -3:  # DDS_RETCODE_BAD_PARAMETER: the bytes do not parse as the type
+            raise ValueError(f"publish on {self.topic_name}: bytes are not a valid {self.type_name}")
         if ret < 0:
             raise RuntimeError(f"DDS write on {self.topic_name} failed with code {ret}")
 

@@ -179,7 +179,8 @@ class Recorder:
     # --- episode control -------------------------------------------------------------------
     def _episode_name(self, task: str) -> str:
         self._counter += 1
-        stamp = time.strftime("%Y%m%d_%H%M%S", time.localtime(self.clock_ns() / 1e9))
+        # Wall time for names (the node clock may be simulated time starting at zero).
+        stamp = time.strftime("%Y%m%d_%H%M%S", time.localtime())
         base = f"{task or 'episode'}_{stamp}"
         name = base
         k = 1

@@ -1,0 +1,167 @@
+"""Separate processes on DDS: messages, parameters from the command line and a YAML file, the
+hato CLI (node list, topic list/echo/pub/hz) and the `hato up` supervisor."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hato import graph
+from hato.graph.msgs import get_message
+
+RELAY = str(Path(__file__).with_name("relay_node.py"))
+String = get_message("std_msgs/msg/String")
+pytestmark = pytest.mark.graph
+
+
+def _start(*ros_args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, RELAY, "--ros-args", *ros_args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=os.environ.copy())
+
+
+def _stop(p: subprocess.Popen) -> int:
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+        try:
+            return p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+    return p.wait()
+
+
+def _hato(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hato.cli.main", *args], capture_output=True,
+                          text=True, timeout=timeout, env=os.environ.copy())
+
+
+def test_two_processes_exchange_messages_and_take_parameters(graph_domain, tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("relay:\n  ros__parameters:\n    rate: 50.0\n    label: from_file\n")
+    child = _start("--params-file", str(f), "-p", "gains:=[0.5, 4]")
+    try:
+        params = json.loads(child.stdout.readline())
+        assert params == {"rate": 50.0, "label": "from_file", "gains": [0.5, 4.0]}
+        graph.init(args=[], domain_id=graph_domain)
+        node = graph.Node("tester")
+        got = []
+        node.create_subscription(String, "/pong", lambda m: got.append(m.data), 10)
+        pub = node.create_publisher(String, "/ping", 10)
+        ex = graph.executors.SingleThreadedExecutor()
+        ex.add_node(node)
+        assert ex.spin_until(lambda: pub.get_subscription_count() > 0 and
+                             node.count_publishers("/pong") > 0, 10.0)
+        for word in ("a", "b", "c"):
+            m = String()
+            m.data = word
+            pub.publish(m)
+        assert ex.spin_until(lambda: len(got) == 3, 10.0)
+        assert got == ["A", "B", "C"]
+        ex.shutdown()
+    finally:
+        assert _stop(child) == 0  # Ctrl-C is a clean exit
+
+
+def test_bad_parameter_fails_fast_with_a_named_error(graph_domain):
+    child = _start("-p", "rate:=fast")
+    _out, err = child.communicate(timeout=20)
+    assert child.returncode == 2
+    assert "parameter 'rate' is declared double but was given 'fast'" in err
+    assert "Traceback" not in err
+
+
+def test_cli_sees_and_talks_to_a_running_node(graph_domain):
+    child = _start("-r", "__node:=relay_one")
+    try:
+        child.stdout.readline()
+        nodes = _hato("node", "list").stdout.split()
+        assert "/relay_one" in nodes
+        listing = _hato("topic", "list", "-t").stdout
+        assert "/ping [std_msgs/msg/String]" in listing and "/pong [std_msgs/msg/String]" in listing
+        echo = subprocess.Popen([sys.executable, "-m", "hato.cli.main", "topic", "echo", "/pong",
+                                 "--once", "--timeout", "20"], stdout=subprocess.PIPE, text=True,
+                                env=os.environ.copy())
+        time.sleep(2.5)  # the echo process discovers /pong's type and subscribes
+        pub = _hato("topic", "pub", "/ping", "std_msgs/msg/String", "{data: hello}", "-t", "3",
+                    "-r", "5", "-w", "1")
+        assert pub.returncode == 0 and "publishing #1" in pub.stdout
+        out, _ = echo.communicate(timeout=30)
+        assert "data: HELLO" in out and "---" in out
+        info = _hato("node", "info", "/relay_one").stdout
+        assert "/ping: std_msgs/msg/String" in info
+    finally:
+        _stop(child)
+
+
+def test_topic_hz_reports_the_rate(graph_domain):
+    pub = subprocess.Popen([sys.executable, "-m", "hato.cli.main", "topic", "pub", "/beat",
+                            "std_msgs/msg/String", "{data: x}", "-r", "20"],
+                           stdout=subprocess.DEVNULL, env=os.environ.copy())
+    try:
+        out = _hato("topic", "hz", "/beat", "std_msgs/msg/String", "--duration", "3.5").stdout
+        rates = [float(line.split(":")[1]) for line in out.splitlines()
+                 if line.startswith("average rate")]
+        assert rates and 17.0 < rates[-1] < 23.0
+    finally:
+        _stop(pub)
+
+
+def test_up_supervisor_reports_a_dying_node_and_stops_the_rest(graph_domain, tmp_path):
+    from hato import roles
+    from hato.cli import up
+
+    specs = [roles.NodeSpec("keeper", "tests.graph.relay_node"),
+             roles.NodeSpec("dier", "tests.graph.relay_node", {"die_after": 1.5})]
+    script = tmp_path / "sup.py"
+    script.write_text(
+        "import argparse, sys\n"
+        "from hato import roles\nfrom hato.cli import up\n"
+        f"specs = {[(s.name, s.module, s.params) for s in specs]!r}\n"
+        "specs = [roles.NodeSpec(*s) for s in specs]\n"
+        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
+        "                       restart=False, max_restarts=0)\n"
+        "sup = up.Supervisor(specs, a)\nsup.start()\nsys.exit(sup.watch())\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=60, env=env)
+    assert res.returncode == 3, res.stderr
+    assert "node dier exited with code 3" in res.stderr
+    assert "all nodes stopped" in res.stdout
+    assert time.monotonic() - t0 < 20
+    assert up.GRACE_SEC <= 5
+
+
+def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
+    script = tmp_path / "sup.py"
+    script.write_text(
+        "import argparse, signal, sys\n"
+        "from hato import roles\nfrom hato.cli import up\n"
+        "specs = [roles.NodeSpec('r1', 'tests.graph.relay_node'),\n"
+        "         roles.NodeSpec('r2', 'tests.graph.relay_node')]\n"
+        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
+        "                       restart=False, max_restarts=0)\n"
+        "sup = up.Supervisor(specs, a)\n"
+        "def term(*_):\n    raise KeyboardInterrupt\n"
+        "signal.signal(signal.SIGTERM, term)\n"
+        "try:\n    sup.start(); sys.exit(sup.watch())\n"
+        "except KeyboardInterrupt:\n"
+        "    code = sup.stop(0)\n"
+        "    print('children', [p.poll() for p in sup.procs.values()], flush=True)\n"
+        "    sys.exit(code)\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=env)
+    time.sleep(3.0)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    out, _ = p.communicate(timeout=30)
+    assert p.returncode == 0
+    assert "children [0, 0]" in out  # both exited cleanly on SIGTERM, none killed
+    assert time.monotonic() - t0 < 5.0
