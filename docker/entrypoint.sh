@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Source ROS 2 Jazzy and the hato workspace, then run the command.
+set -e
+. /opt/ros/jazzy/setup.bash
+. /ws/install/setup.bash
+exec "$@"
