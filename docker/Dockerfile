@@ -21,8 +21,10 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
 WORKDIR /ws/src/hato
 COPY . .
 
-# Python dependencies that Ubuntu does not package (CPU torch; a CUDA image can swap the index).
-RUN pip3 install --no-cache-dir --index-url https://download.pytorch.org/whl/cpu torch \
+# Python dependencies that Ubuntu does not package. TORCH_PIP_ARGS picks the torch build, e.g. a
+# CPU-only wheel index for a small image (the default takes PyPI's torch).
+ARG TORCH_PIP_ARGS=""
+RUN pip3 install --no-cache-dir ${TORCH_PIP_ARGS} torch \
     && pip3 install --no-cache-dir rosbags mujoco diffusers safetensors mcap mcap-ros2-support \
        ur-rtde pyrealsense2 pure-python-adb \
     && pip3 install --no-cache-dir --no-deps -e .
