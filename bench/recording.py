@@ -5,7 +5,9 @@ and once compressed (JPEG colour, PNG depth), then builds a dataset from the raw
 Reports per run the camera rate achieved in the bag, messages lost (sent but not in the bag, any
 cause) and bag MB/s; last line:
 {"record_hz_achieved", "record_drops", "record_mb_per_s", "dataset_build_mb_per_s"}
-(record_* from the raw run; the compressed run is printed above it).
+(record_* from the raw run; the compressed run is printed above it). A first 10 s run with a
+subscriber that only counts messages shows what the graph transport itself delivers under the
+same load, so recorder losses can be told apart from transport losses.
 """
 
 from __future__ import annotations
@@ -104,6 +106,58 @@ graph.shutdown()
 '''
 
 
+COUNTER = r'''
+import json, sys, threading, time
+from hato import graph, topics
+from hato.graph.msgs import get_message
+from hato.recording.recorder_node import READER_DEPTH
+graph.init(args=[])
+node = graph.Node("bench_counter")
+counts = {}
+for t in topics.recorded_topics():
+    base = graph.qos.profile(topics.spec(t).qos)
+    q = graph.QoSProfile(depth=max(base.depth, READER_DEPTH), reliability=base.reliability,
+                         durability=base.durability)
+    counts[t] = 0
+    def cb(data, t=t):
+        counts[t] += 1
+    node.create_subscription(get_message(topics.spec(t).type), t, cb, q, raw=True)
+ex = graph.executors.SingleThreadedExecutor()
+ex.add_node(node)
+threading.Thread(target=ex.spin, daemon=True).start()
+sys.stdin.readline()
+print(json.dumps(counts), flush=True)
+'''
+
+
+def transport_baseline(duration: float) -> dict:
+    """The same traffic into a subscriber that only counts: what the graph itself delivers."""
+    from hato import rig, topics
+
+    sub = subprocess.Popen([sys.executable, "-c", COUNTER], stdin=subprocess.PIPE,
+                           stdout=subprocess.PIPE, text=True)
+    pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(duration)],
+                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert pub.stdout.readline().strip() == "ready", "publisher did not start"
+        pub.stdin.write("go\n")
+        pub.stdin.flush()
+        sent = json.loads(pub.stdout.readline())
+        time.sleep(1.0)
+        sub.stdin.write("done\n")
+        sub.stdin.flush()
+        counts = json.loads(sub.stdout.readline())
+    finally:
+        pub.wait(timeout=30)
+        sub.kill()
+        sub.wait()
+    cams = [f(c) for c in rig.CAMERAS for f in (topics.camera_color, topics.camera_depth)]
+    return {"transport_only_camera_hz": round(
+                sum(counts[t] for t in cams) / len(cams) / sent["seconds"], 2),
+            "transport_only_lost": sum(max(0, n - counts.get(t, 0))
+                                       for t, n in sent["sent"].items())}
+
+
 def _command(text: str) -> None:
     subprocess.run([sys.executable, "-m", "hato.cli.main", "record", *text.split(),
                     "--timeout", "20"], check=True, capture_output=True, text=True)
@@ -168,6 +222,8 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="hato-bench-rec-"))
     os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    base = transport_baseline(min(args.duration, 10.0))
+    print(json.dumps(base))
     raw = run_once(work / "raw", args.duration, "none")
     print(json.dumps(raw))
     comp = run_once(work / "compressed", args.duration, "jpeg")
@@ -188,6 +244,7 @@ def main() -> int:
         "compressed_hz_achieved": comp["camera_hz"],
         "compressed_drops": comp["lost"],
         "compressed_mb_per_s": comp["mb_per_s"],
+        **base,
     }))
     return 0
 

@@ -20,9 +20,10 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
 def run(task: str, sim_seconds: float, cameras: bool) -> tuple[float, float | None]:
+    from hato_sim.sim_bridge import SimBridge
+
     from hato import rig
     from hato.graph import Parameter, convert
-    from hato_sim.sim_bridge import SimBridge
 
     params = [Parameter("task", value=task), Parameter("real_time", value=False),
               Parameter("enable_cameras", value=cameras), Parameter("camera_hz", value=10.0),

@@ -22,8 +22,22 @@ def colourise_depth(depth_mm: np.ndarray, near_mm: int = 200, far_mm: int = 2500
     return img[:, :, ::-1]  # BGR -> RGB
 
 
+def look_at_workspace(sim) -> None:
+    """Move both hands (scripted) over the task objects, fingers down, so that the wrist cameras
+    see the workspace rather than the room."""
+    from hato_sim import layout, scripted
+
+    for side, dx in (("left", 0.12), ("right", -0.12)):
+        c = np.array([layout.WORKSPACE_CENTER[0] + dx, layout.WORKSPACE_CENTER[1] + 0.08,
+                      layout.TABLE_TOP_Z + 0.38])
+        palm = np.array([0.0, -1.0, 0.0])  # palms face forward, fingers point down
+        q = scripted.reach(sim, side, scripted.look_down_pose(c, palm))
+        scripted.move_arm(sim, side, q, 2.0)
+    sim.step(100)
+
+
 def write_views(task: str, seed: int, out: Path, init: str = "default", height: int = 480,
-                width: int = 640, settle_s: float = 0.0) -> list[Path]:
+                width: int = 640, settle_s: float = 0.0, ready: bool = False) -> list[Path]:
     """Render every camera after a reset and write colour and depth PNGs; returns the paths."""
     import cv2
 
@@ -34,6 +48,8 @@ def write_views(task: str, seed: int, out: Path, init: str = "default", height: 
     try:
         if settle_s > 0:
             sim.step(int(settle_s / sim.timestep))
+        if ready:
+            look_at_workspace(sim)
         paths = []
         for cam in rig.CAMERAS:
             rgb, depth = sim.render(cam)
@@ -55,7 +71,7 @@ def _view(args: argparse.Namespace) -> int:
         print(f"hato sim view: unknown task {args.task!r}; known: {', '.join(sorted(TASKS))}")
         return 2
     paths = write_views(args.task, args.seed, Path(args.out), args.init, args.height, args.width,
-                        args.settle)
+                        args.settle, args.ready)
     for p in paths:
         print(p)
     return 0
@@ -74,4 +90,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     view.add_argument("--width", type=int, default=rig.CAMERA_WIDTH)
     view.add_argument("--settle", type=float, default=0.0,
                       help="simulated seconds to run (holding the reset pose) before rendering")
+    view.add_argument("--ready", action="store_true",
+                      help="first move the hands over the objects (wrist cameras look down)")
     view.set_defaults(func=_view)

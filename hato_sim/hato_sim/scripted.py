@@ -156,3 +156,48 @@ def move_arm(sim, side: str, q_goal: np.ndarray, duration: float, rate_hz: float
         if hand is not None:
             sim.set_hand_targets(side, hand, normalized=True)
         sim.step(per)
+
+
+def _squeeze_pose(side: str, center: np.ndarray, half_width: float, gap: float) -> np.ndarray:
+    """Hand pose with the fingers down and the palm facing ``center`` from the arm's side."""
+    sgn = 1.0 if side == "left" else -1.0  # the left hand works from +x
+    z = np.array([0.0, 0.0, -1.0])
+    y = np.array([-sgn, 0.0, 0.0])  # palm normal towards the object
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([np.cross(y, z), y, z])
+    palm_half_thickness, palm_center = 0.017, 0.070  # hato.robot.ability_hand palm geometry
+    T[:3, 3] = (center + np.array([sgn * (half_width + gap), 0.0, 0.0])
+                - T[:3, 1] * palm_half_thickness - T[:3, 2] * palm_center)
+    return T
+
+
+def stack_blocks(sim, grip: float = 0.2) -> None:
+    """Scripted operator for block_stacking: squeeze the red+blue pile between both palms, lift
+    it, put it on the yellow block and let go (about 10 s of simulated time)."""
+    from hato_sim.tasks import BlockStacking
+
+    h = BlockStacking.HALF
+    poses = sim.object_poses()
+    red, yellow = poses["red_block"][0], poses["yellow_block"][0]
+    reach_down = 0.075  # palm centre above the pile's middle: the finger tips clear the table
+
+    def go(center, gap, duration, g=0.0, joint=False):
+        targets = {s: _squeeze_pose(s, center, h, gap) for s in rig.SIDES}
+        hands = {s: np.array([g, g, g, g, 0.3, 0.0]) for s in rig.SIDES}
+        if joint:
+            for s in rig.SIDES:
+                move_arm(sim, s, reach(sim, s, targets[s]), duration, hand=hands[s])
+        else:
+            move_hands(sim, targets, duration, hands)
+
+    c = red + np.array([0.0, 0.0, h + reach_down])
+    go(c + [0, 0, 0.12], 0.06, 2.0, joint=True)
+    go(c, 0.06, 1.0)
+    go(c, -0.008, 0.8)  # squeeze
+    go(c, -0.008, 0.3, grip)
+    go(c + [0, 0, 0.12], -0.008, 1.5, grip)  # lift
+    c2 = yellow + np.array([0.0, 0.0, 3 * h + reach_down])
+    go(c2 + [0, 0, 0.06], -0.008, 2.0, grip)  # carry over the yellow block
+    go(c2 + [0, 0, 0.004], -0.008, 1.0, grip)  # set down
+    go(c2 + [0, 0, 0.004], 0.05, 0.8)  # release
+    go(c2 + [0, 0, 0.15], 0.05, 1.0)  # and back off

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+
 import mujoco
 import numpy as np
 

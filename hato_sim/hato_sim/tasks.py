@@ -132,6 +132,9 @@ class SlipperyHandover(Task):
     BOX_XY = (WORKSPACE_CENTER[0] - 0.16, WORKSPACE_CENTER[1])
     RADIUS, HALF_LEN = 0.022, 0.08  # a capsule about the size of a banana
     HANDS_APART_M = 0.10
+    # Smooth surface: a low friction that wins over the finger pads' (geom priority), where
+    # MuJoCo would otherwise take the larger of the two.
+    FRICTION = 0.5
 
     @property
     def box_top(self) -> float:
@@ -148,7 +151,7 @@ class SlipperyHandover(Task):
         obj = _free_body("object", (
             f'<geom name="object_geom" type="capsule" size="{self.RADIUS} {self.HALF_LEN}" '
             f'quat="0.7071068 0 0.7071068 0" mass="0.12" rgba="0.95 0.85 0.15 1" '
-            f'friction="0.3 0.005 0.0001" {_OBJ}/>'))
+            f'friction="{self.FRICTION} 0.005 0.0001" priority="1" {_OBJ}/>'))
         return box + obj
 
     def initial_state(self, rng, init):

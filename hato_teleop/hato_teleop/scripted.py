@@ -339,136 +339,131 @@ def _pos(t: np.ndarray) -> np.ndarray:
 
 
 def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
-    """The right hand picks the object off the box (top grasp on one end), lifts it to the
-    middle, the left hand takes the other end from above, the right lets go and moves away."""
-    obj0 = obs.objects["object"]
-    axis = _axis_x(obj0).copy()
-    axis[2] = 0.0
-    axis /= np.linalg.norm(axis)
-    if axis[0] > 0:  # +axis points toward the left arm (+x)
-        axis = -axis
-    # axis now points toward the right arm: the right hand takes that end.
+    """The right hand pinches the object off the box in the middle (palm on top, thumb swung
+    down behind it, finger tips pressing from the front), lifts it between the arms; the left
+    hand pinches the free end the same way, the right lets go and moves away."""
+    from hato_sim.tasks import SlipperyHandover
+
+    half = SlipperyHandover.HALF_LEN
     down = np.array([0.0, 0.0, -1.0])
-    end_off = 0.035 + rng.uniform(-0.005, 0.005)
-    above = 0.09 + rng.uniform(-0.01, 0.02)
-    palm_in = -0.026 + rng.uniform(-0.003, 0.003)
-    lift_to = np.array([rng.uniform(-0.04, 0.02), -0.48 + rng.uniform(-0.03, 0.03),
-                        1.02 + rng.uniform(-0.02, 0.03)])
+    above = 0.08 + rng.uniform(-0.01, 0.02)
+    # The object sits a little ahead of the grasp centre: the thumb comes down just behind it.
+    palm_in = -0.010 + rng.uniform(-0.003, 0.003)
+    left_off = half - 0.02 + rng.uniform(-0.005, 0.005)  # the left takes the end part
+    lift_to = np.array([rng.uniform(-0.04, 0.0), -0.48 + rng.uniform(-0.03, 0.03),
+                        1.0 + rng.uniform(-0.02, 0.03)])
+    thumb = (float(rng.uniform(0.15, 0.25)), float(rng.uniform(0.45, 0.55)))
 
-    def fingers_dir(side: str) -> np.ndarray:
-        f = np.cross(axis, [0.0, 0.0, 1.0])  # horizontal, across the object
-        return f if f[1] < 0 else -f  # pointing away from the robot (forward, -y)
+    def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:
+        ax = _axis_x(o.objects["object"]).copy()
+        ax[2] = 0.0
+        ax /= np.linalg.norm(ax)
+        if (ax[0] < 0) == toward_left:
+            ax = -ax
+        fd = np.cross(ax, [0.0, 0.0, 1.0])  # horizontal, across the object
+        return ax, (fd if fd[1] < 0 else -fd)  # fingers away from the robot (-y)
 
-    def right_grasp(dz: float) -> Target:
+    def pinch(side: str, along: float, dz: float) -> Target:
         def f(o: OperatorObservation) -> np.ndarray:
-            fd = fingers_dir("right")
-            # A pinch under the palm: the object a little ahead of the grasp centre, so the
-            # thumb swings down behind it and the finger tips press it from the front, both
-            # near its equator (it lies on the box: nothing can get under it).
-            p = _pos(o.objects["object"]) + end_off * axis + palm_in * fd + [0.0, 0.0, dz]
+            ax, fd = across(o, side == "left")
+            p = _pos(o.objects["object"]) + along * ax + palm_in * fd + [0.0, 0.0, dz]
             return hand_frame(fd, down, p)
         return f
 
     def carried(o: OperatorObservation) -> np.ndarray:
-        g = o.grasp_world("right")
-        out = g.copy()
-        out[:3, 3] = lift_to + [0.0, 0.0, 0.0]
+        out = o.grasp_world("right").copy()
+        out[:3, 3] = lift_to
         return out
 
-    def left_at(dz: float) -> Target:
+    def moved(side: str, d) -> Target:
         def f(o: OperatorObservation) -> np.ndarray:
-            ob = o.objects["object"]
-            ax = _axis_x(ob).copy()
-            ax[2] = 0.0
-            ax /= np.linalg.norm(ax)
-            if ax[0] < 0:
-                ax = -ax  # toward the left arm
-            fd = np.cross(ax, [0.0, 0.0, 1.0])
-            fd = fd if fd[1] < 0 else -fd
-            p = _pos(ob) + end_off * ax + palm_in * fd + [0.0, 0.0, dz]
-            return hand_frame(fd, down, p)
+            out = o.grasp_world(side).copy()
+            out[:3, 3] += d
+            return out
         return f
 
-    def right_away(o: OperatorObservation) -> np.ndarray:
-        g = o.grasp_world("right")
-        out = g.copy()
-        out[:3, 3] += [-0.12, 0.05, 0.10]
-        return out
-
-    def left_keep(o: OperatorObservation) -> np.ndarray:
-        g = o.grasp_world("left")
-        out = g.copy()
-        out[:3, 3] += [0.02, 0.0, 0.02]
-        return out
-
-    thumb_rot = float(rng.uniform(0.55, 0.65))
-    grip_r = float(rng.uniform(0.55, 0.65))
-    grip_l = float(rng.uniform(0.55, 0.65))
+    grip_r = float(rng.uniform(0.65, 0.8))
+    grip_l = float(rng.uniform(0.65, 0.8))
     R, L = "right", "left"
     return [
-        Phase("reach", 1.4, {R: ArmAction(right_grasp(above), grip=0.0, thumb=(0.0, 0.0))}),
-        Phase("descend", 0.9, {R: ArmAction(right_grasp(0.003), correct=False)}, settle=0.15),
-        Phase("grasp", 0.6, {R: ArmAction(None, grip=grip_r, thumb=(0.0, thumb_rot))},
-              settle=0.3),
-        Phase("lift", 1.2, {R: ArmAction(carried, correct=False)}, settle=0.2),
-        Phase("receive_reach", 1.4, {L: ArmAction(left_at(above), grip=0.0, thumb=(0.0, 0.0))}),
-        Phase("receive_descend", 0.8, {L: ArmAction(left_at(0.003), correct=False)},
+        Phase("reach", 1.4, {R: ArmAction(pinch(R, 0.0, above), grip=0.0, thumb=thumb)}),
+        Phase("descend", 0.9, {R: ArmAction(pinch(R, 0.0, 0.003), correct=False)},
               settle=0.15),
-        Phase("receive_grasp", 0.6, {L: ArmAction(None, grip=grip_l, thumb=(0.0, thumb_rot))},
-              settle=0.2),
+        Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
+        Phase("lift", 1.2, {R: ArmAction(carried, correct=False)}, settle=0.2),
+        Phase("receive_reach", 1.4, {L: ArmAction(pinch(L, left_off, above), grip=0.0,
+                                                  thumb=thumb)}),
+        Phase("receive_descend", 0.8, {L: ArmAction(pinch(L, left_off, 0.003), correct=False)},
+              settle=0.15),
+        Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l)}, settle=0.3),
         Phase("release", 0.5, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.0))}, settle=0.2),
-        Phase("retreat", 1.0, {R: ArmAction(right_away, correct=False),
-                               L: ArmAction(left_keep, correct=False)}, settle=1.2),
+        Phase("retreat", 1.0, {R: ArmAction(moved(R, [-0.10, 0.04, 0.08]), correct=False)},
+              settle=1.5),
     ]
 
 
+def _hand_to_grasp(t_hand: np.ndarray) -> np.ndarray:
+    """Grasp-centre pose from a pose of the hand frame (body ``{side}_hand``)."""
+    g = np.eye(4)
+    g[:3, 3] = [0.0, 0.04, ability_hand.PALM_Z0 + 2 * ability_hand.PALM_HALF[2]]
+    return t_hand @ g
+
+
+def _squeeze_pose(side: str, center: np.ndarray, half_width: float, gap: float) -> np.ndarray:
+    """Grasp pose with the fingers down and the palm facing ``center`` from the arm's side, the
+    palm ``gap`` away from the object's side face; the palm centre sits at ``center``'s height."""
+    sgn = 1.0 if side == "left" else -1.0  # the left hand works from +x
+    hand = hand_frame([0.0, 0.0, -1.0], [-sgn, 0.0, 0.0], np.zeros(3))
+    palm_half, palm_mid = ability_hand.PALM_HALF[1], ability_hand.PALM_Z0 + ability_hand.PALM_HALF[2]
+    hand[:3, 3] = (center + np.array([sgn * (half_width + gap), 0.0, 0.0])
+                   - hand[:3, 1] * palm_half - hand[:3, 2] * palm_mid)
+    return _hand_to_grasp(hand)
+
+
 def plan_block_stacking(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
-    """Both hands squeeze the red+blue pile from the sides (palms facing, fingers forward),
-    lift it, carry it over the yellow block, set it down, open and back off."""
-    h = 0.035
-    fwd = np.array([0.0, -1.0, 0.0])
-    squeeze = 0.012 + rng.uniform(0.0, 0.004)
-    gap = 0.05 + rng.uniform(0.0, 0.02)
-    lift = 0.11 + rng.uniform(0.0, 0.03)
-    z_grasp = h * 2  # grasp height above the red block's centre: the pile's middle
-    palm_depth = 0.04 - ability_hand.PALM_HALF[1] - 0.003  # grasp centre to the palm surface
+    """Both hands squeeze the red+blue pile between the fingers of two flat hands (fingers
+    down, palms facing), lift it, carry it over the yellow block, set it down, open, back off."""
+    from hato_sim.tasks import BlockStacking
 
-    def side_grasp(side: str, out: float, dz: float, over: str = "red_block") -> Target:
-        sgn = 1.0 if side == "left" else -1.0  # the left hand is on +x of the pile
+    h = BlockStacking.HALF
+    reach_down = 0.075 + rng.uniform(-0.005, 0.005)  # palm centre above the pile's middle
+    squeeze = 0.008 + rng.uniform(0.0, 0.003)
+    gap = 0.06 + rng.uniform(-0.01, 0.01)
+    lift = 0.12 + rng.uniform(-0.01, 0.02)
+    grip = float(rng.uniform(0.15, 0.25))
 
-        def f(o: OperatorObservation) -> np.ndarray:
-            c = _pos(o.objects[over]).copy()
-            if over == "yellow_block":
-                c[2] += 2 * h + 0.004
-            p = c + [sgn * (h + palm_depth + out), 0.0, z_grasp + dz]
-            return hand_frame(fwd, [-sgn, 0.0, 0.0], p)
-        return f
+    def at_pile(dz: float, g: float) -> dict[str, ArmAction]:
+        def make(side: str) -> Target:
+            def f(o: OperatorObservation) -> np.ndarray:
+                c = _pos(o.objects["red_block"]) + [0.0, 0.0, h + reach_down + dz]
+                return _squeeze_pose(side, c, h, g)
+            return f
+        return {s: ArmAction(make(s), correct=g > 0 and dz > 0.05) for s in rig.SIDES}
 
-    def carry(side: str, dz: float) -> Target:
-        sgn = 1.0 if side == "left" else -1.0
+    def at_target(dz: float, g: float) -> dict[str, ArmAction]:
+        def make(side: str) -> Target:
+            def f(o: OperatorObservation) -> np.ndarray:
+                c = _pos(o.objects["yellow_block"]) + [0.0, 0.0, 3 * h + reach_down + dz]
+                return _squeeze_pose(side, c, h, g)
+            return f
+        return {s: ArmAction(make(s), correct=False) for s in rig.SIDES}
 
-        def f(o: OperatorObservation) -> np.ndarray:
-            c = _pos(o.objects["yellow_block"]).copy()
-            c[2] += 2 * h + 0.004
-            p = c + [sgn * (h + palm_depth - squeeze), 0.0, z_grasp + dz]
-            return hand_frame(fwd, [-sgn, 0.0, 0.0], p)
-        return f
+    def with_hand(acts: dict[str, ArmAction], grip_to: float | None) -> dict[str, ArmAction]:
+        for a in acts.values():
+            a.grip = grip_to
+            a.thumb = (0.3, 0.0)
+        return acts
 
-    grip = float(rng.uniform(0.25, 0.4))
-    both = lambda fn, **kw: {s: ArmAction(fn(s), **kw) for s in rig.SIDES}  # noqa: E731
     return [
-        Phase("reach", 1.6, both(lambda s: side_grasp(s, gap, 0.06), grip=0.0,
-                                 thumb=(0.0, 0.3))),
-        Phase("lower", 0.9, both(lambda s: side_grasp(s, gap, 0.0)), settle=0.1),
-        Phase("close_in", 0.8, both(lambda s: side_grasp(s, -squeeze, 0.0), correct=False,
-                                    grip=grip), settle=0.2),
-        Phase("lift", 1.0, both(lambda s: side_grasp(s, -squeeze, lift), correct=False),
-              settle=0.1),
-        Phase("carry", 1.4, both(lambda s: carry(s, lift), correct=False), settle=0.1),
-        Phase("place", 1.0, both(lambda s: carry(s, 0.003), correct=False), settle=0.3),
-        Phase("open", 0.6, both(lambda s: _opened(s, gap), grip=0.0, correct=False),
-              settle=0.1),
-        Phase("back_off", 1.0, both(lambda s: _raised(s, 0.12), correct=False), settle=1.2),
+        Phase("reach", 2.0, with_hand(at_pile(lift, gap), 0.0)),
+        Phase("lower", 1.0, at_pile(0.0, gap), settle=0.1),
+        Phase("squeeze", 0.8, at_pile(0.0, -squeeze), settle=0.1),
+        Phase("grip", 0.3, with_hand(at_pile(0.0, -squeeze), grip)),
+        Phase("lift", 1.5, at_pile(lift, -squeeze)),
+        Phase("carry", 2.0, at_target(0.06, -squeeze)),
+        Phase("set_down", 1.0, at_target(0.004, -squeeze), settle=0.2),
+        Phase("release", 0.8, with_hand(at_target(0.004, 0.05), 0.0)),
+        Phase("back_off", 1.0, at_target(0.15, 0.05), settle=1.0),
     ]
 
 

@@ -163,3 +163,16 @@ def spec(name: str) -> TopicSpec:
 
 def recorded_topics() -> list[str]:
     return [t.name for t in TOPICS if t.recorded]
+
+
+def markdown_table() -> str:
+    """The topic table as Markdown (docs/architecture.md embeds it; a test keeps them equal)."""
+    lines = ["| topic | type | QoS | published by | recorded | what |", "|---|---|---|---|---|---|"]
+    for t in TOPICS:
+        lines.append(f"| `{t.name}` | `{t.type}` | {t.qos} | {t.group} | "
+                     f"{'yes' if t.recorded else ''} | {t.description} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown_table())

@@ -218,3 +218,17 @@ def test_recorder_node_killed_mid_episode_is_repairable(recorder, typestore):
     assert values == list(range(len(values)))
     assert len(values) >= 150  # flushed every second: at most ~1 s of the 3 s lost
     assert summary["messages"] >= len(values)
+
+
+@pytest.mark.parametrize("param, needle", [
+    ("storage:=tape", "storage"),
+    ("compress_images:=gif", "compress_images"),
+    ("topics:=/no/such/topic", "/no/such/topic"),
+    ("buttons:=start:right.turbo", "turbo"),
+])
+def test_bad_parameters_are_named(graph_domain, tmp_path, param, needle):
+    r = subprocess.run([sys.executable, "-m", "hato.recording.recorder_node", "--ros-args",
+                        "-p", f"output_dir:={tmp_path}", "-p", param],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert needle in r.stderr

@@ -155,16 +155,14 @@ def test_ros_discovery_info_lists_the_node(graph_domain):
                       Policy.DataRepresentation(use_cdrv0_representation=True))
         reader = DataReader(dp, Topic(dp, "ros_discovery_info", ParticipantEntitiesInfo_,
                                       qos=latched), qos=latched)
-        names = set()
+        writers = {}  # (namespace, name) -> number of writer gids, from the newest announcement
         end = time.monotonic() + 15
-        while time.monotonic() < end and ("/wire", "wire_publisher") not in names:
+        while time.monotonic() < end and writers.get(("/wire", "wire_publisher")) != 2:
             for sample in reader.take(10):
                 for ni in sample.node_entities_info_seq:
-                    names.add((ni.node_namespace, ni.node_name))
-                    if ni.node_name == "wire_publisher":
-                        assert len(ni.writer_gid_seq) == 2  # the two publishers
+                    writers[(ni.node_namespace, ni.node_name)] = len(ni.writer_gid_seq)
             time.sleep(0.05)
-        assert ("/wire", "wire_publisher") in names
+        assert writers.get(("/wire", "wire_publisher")) == 2  # the node and its two publishers
     finally:
         child.send_signal(signal.SIGINT)
         child.wait(timeout=10)

@@ -202,3 +202,21 @@ def test_pre_serialised_state_messages_equal_ordinary_serialisation():
     assert tp.bytes() == msgs.serialize(convert.pose_stamped(T, "right_base",
                                                              convert.ns_to_stamp(3_000_000_004)),
                                         "geometry_msgs/msg/PoseStamped")
+
+
+def test_bridge_in_real_time_mode_does_not_run_ahead_of_the_wall_clock(graph_context):
+    from hato_sim.sim_bridge import SimBridge
+
+    node = SimBridge(parameter_overrides=[Parameter("enable_cameras", value=False)])
+    ex = executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        t_sim0, t_wall0 = node.sim.sim_time, time.monotonic()
+        spin_until(ex, lambda: False, timeout=1.0)
+        advanced = node.sim.sim_time - t_sim0
+        wall = time.monotonic() - t_wall0
+        assert 0.2 < advanced <= wall + 0.02
+    finally:
+        ex.shutdown()
+        node.close()
+        node.destroy_node()

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from hato import rig
 from hato_sim.layout import TABLE_TOP_Z
 from hato_sim.sim import Sim
 from hato_sim.tasks import (
@@ -18,6 +16,8 @@ from hato_sim.tasks import (
     TaskMonitor,
     WinePouring,
 )
+
+from hato import rig
 
 UP = np.array([1.0, 0.0, 0.0, 0.0])
 STILL = np.zeros(3)
@@ -221,3 +221,68 @@ def test_unknown_task_and_bad_seed_are_rejected(stacking_sim):
         stacking_sim.reset("juggling", 0)
     with pytest.raises(ValueError, match="seed"):
         stacking_sim.reset("block_stacking", -3)
+
+
+@pytest.mark.parametrize("seed,init", [(0, "default"), (2, "rare")])
+def test_a_scripted_bimanual_operator_completes_block_stacking(stacking_sim, seed, init):
+    from hato_sim import scripted
+
+    sim = stacking_sim
+    sim.reset("block_stacking", seed, init)
+    picked = []
+    orig_step = sim.step
+
+    def step(n=1):
+        orig_step(n)
+        picked.append(sim.pickup)
+
+    sim.step = step
+    try:
+        scripted.stack_blocks(sim)
+    finally:
+        del sim.step
+    sim.step(int((STABLE_S + 0.3) / sim.timestep))
+    assert any(picked) and sim.pickup
+    assert sim.success
+    touch = [sim.touch(s).max() for s in rig.SIDES]
+    assert max(touch) <= rig.TOUCH_IDLE_RANGE[1]  # hands released
+
+
+def test_beads_stay_in_the_bottle_and_the_cup_holds_what_is_poured_in():
+    sim = Sim("wine_pouring", 1, camera_height=60, camera_width=80)
+    try:
+        task = sim.task
+        snap0 = sim.snapshot()
+        bottle = snap0.pos["bottle"]
+        for b in task.bead_names():  # the reset let them settle: all inside the bottle
+            d = snap0.pos[b] - bottle
+            assert np.hypot(d[0], d[1]) < task.BOTTLE_R and 0 < d[2] < task.BOTTLE_H
+        assert task.beads_in_cup(snap0) == 0
+        # drop the beads into the cup from above its rim, one column at a time
+        cup = snap0.pos["cup"]
+        for i, b in enumerate(task.bead_names()):
+            a = 2 * np.pi * i / 6
+            sim.set_object_pose(b, cup + [0.018 * np.cos(a), 0.018 * np.sin(a),
+                                          task.CUP_H + 0.02 + 0.014 * (i // 6)])
+        sim.step(int(1.0 / sim.timestep))
+        s = sim.snapshot()
+        assert task.beads_in_cup(s) == task.N_BEADS
+        assert s.up_axis("cup")[2] > 0.99  # still upright
+        # ... and with the bottle standing back and the beads in the cup, that is success
+        sim.step(int((STABLE_S + 0.1) / sim.timestep))
+        assert sim.success
+    finally:
+        sim.close()
+
+
+def test_steak_in_the_pan_is_not_served_and_on_the_plate_it_is():
+    sim = Sim("steak_serving", 2, camera_height=60, camera_width=80)
+    try:
+        sim.step(int((STABLE_S + 0.2) / sim.timestep))
+        assert not sim.success and sim.snapshot().touching("steak", "pan")
+        plate, _ = sim.object_poses()["plate"]
+        sim.set_object_pose("steak", plate + [0.01, 0.0, 0.01 + SteakServing.STEAK_HALF[2] + 2e-3])
+        sim.step(int((STABLE_S + 0.2) / sim.timestep))
+        assert sim.success
+    finally:
+        sim.close()

@@ -122,7 +122,9 @@ def render(path: Path | str, out: Path | str | None = None, frames: int = 8,
         ax.set_title(title, fontsize=8, loc="left")
         ax.tick_params(labelsize=7)
         ax.set_xlabel("s", fontsize=7)
-    fig.tight_layout()
+        if k == 0:
+            ax.legend(fontsize=6, ncol=6, loc="upper right")
+    fig.tight_layout(rect=(0, 0, 1, 0.985))
     fig.savefig(out, dpi=80)
     plt.close(fig)
     return out

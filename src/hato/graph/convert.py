@@ -89,12 +89,18 @@ def joint_state(names: list[str], position: Any, velocity: Any = None, effort: A
         msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.name = list(names)
-    msg.position = [float(v) for v in np.asarray(position, dtype=float).reshape(-1)]
+    msg.position = _float_array(position, msg)
     if velocity is not None:
-        msg.velocity = [float(v) for v in np.asarray(velocity, dtype=float).reshape(-1)]
+        msg.velocity = _float_array(velocity, msg)
     if effort is not None:
-        msg.effort = [float(v) for v in np.asarray(effort, dtype=float).reshape(-1)]
+        msg.effort = _float_array(effort, msg)
     return msg
+
+
+def _float_array(values: Any, msg: Any) -> Any:
+    """float64 values in the form the backend's message takes (numpy here, a list for rclpy)."""
+    arr = np.array(values, dtype=np.float64).reshape(-1)
+    return arr if hasattr(msg.position, "dtype") else arr.tolist()
 
 
 def joint_positions(msg: Any, names: list[str]) -> np.ndarray:

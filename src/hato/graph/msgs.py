@@ -47,6 +47,7 @@ _FIELD_DEFAULTS = {("geometry_msgs/msg/Quaternion", "w"): 1.0}
 _BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4
 
 _lock = threading.RLock()
+_known: set[str] = set()  # type names whose classes exist (skips re-validation on hot paths)
 
 
 class MessageTypeError(LookupError):
@@ -123,13 +124,8 @@ class Message:
 
     def __setattr__(self, name: str, value: Any) -> None:
         dtype = self._array_fields.get(name)
-        if dtype is not None and not (isinstance(value, np.ndarray) and value.dtype == dtype):
-            if isinstance(value, bytes | bytearray | memoryview) and dtype == np.uint8:
-                value = np.frombuffer(value, dtype=np.uint8)
-            else:
-                value = np.asarray(value, dtype=dtype)
-                if value.ndim != 1:
-                    value = value.reshape(-1)
+        if dtype is not None:
+            value = _coerce_array(value, dtype)
         elif name not in self.__dataclass_fields__:
             raise AttributeError(f"{self.__msgtype__} has no field {name!r}")
         object.__setattr__(self, name, value)
@@ -178,6 +174,37 @@ def _default_factory(node: tuple):
     return list
 
 
+_MISSING = object()
+
+
+def _coerce_array(value: Any, dtype: np.dtype) -> np.ndarray:
+    if type(value) is np.ndarray and value.dtype == dtype:
+        return value
+    if isinstance(value, bytes | bytearray | memoryview) and dtype == np.uint8:
+        return np.frombuffer(value, dtype=np.uint8)
+    value = np.asarray(value, dtype=dtype)
+    return value if value.ndim == 1 else value.reshape(-1)
+
+
+def _make_init(fields: list, factories: dict[str, Any], arrays: dict[str, np.dtype]):
+    """A positional/keyword __init__ that assigns directly (rosbags builds messages with it)."""
+    names = [f for f, _ in fields]
+    lines = [f"def __init__(self{''.join(f', {n}=_MISSING' for n in names)}):"]
+    for n in names:
+        default = f"_factories[{n!r}]()"
+        if n in arrays:
+            lines.append(f"    _set(self, {n!r}, {default} if {n} is _MISSING else "
+                         f"_coerce({n}, _arrays[{n!r}]))")
+        else:
+            lines.append(f"    _set(self, {n!r}, {default} if {n} is _MISSING else {n})")
+    if not names:
+        lines.append("    pass")
+    env = {"_MISSING": _MISSING, "_factories": factories, "_arrays": arrays,
+           "_coerce": _coerce_array, "_set": object.__setattr__}
+    exec("\n".join(lines), env)  # noqa: S102 - generated from the type's own field names
+    return env["__init__"]
+
+
 @cache
 def _message_class(type_name: str) -> type:
     """Build (once) the Python class of a type, and of every type it contains."""
@@ -190,6 +217,7 @@ def _message_class(type_name: str) -> type:
             )
         _consts, fields = store.fielddefs[type_name]
         spec = []
+        factories: dict[str, Any] = {}
         arrays: dict[str, Any] = {}
         types: dict[str, str] = {}
         for fname, node in fields:
@@ -198,6 +226,7 @@ def _message_class(type_name: str) -> type:
                 value = _FIELD_DEFAULTS[(type_name, fname)]
                 factory = lambda value=value: value  # noqa: E731
             spec.append((fname, Any, dataclasses.field(default_factory=factory)))
+            factories[fname] = factory
             types[fname] = _field_type_string(node)
             kind, detail = node
             if kind in (_ARRAY, _SEQUENCE) and detail[0][0] == _BASE:
@@ -205,7 +234,9 @@ def _message_class(type_name: str) -> type:
                 if dtype is not None:
                     arrays[fname] = np.dtype(dtype)
         short = type_name.split("/")[-1]
-        cls = dataclasses.make_dataclass(short, spec, bases=(Message,), repr=False, eq=True)
+        cls = dataclasses.make_dataclass(short, spec, bases=(Message,), repr=False, eq=True,
+                                         init=False)
+        cls.__init__ = _make_init(fields, factories, arrays)
         cls.__msgtype__ = type_name
         cls._array_fields = arrays
         cls._field_types = types
@@ -236,12 +267,13 @@ def get_message(type_name: str) -> type:
 
 def serialize(msg: Any, type_name: str | None = None) -> bytes:
     """CDR bytes (with the 4-byte encapsulation header) of a message."""
-    name = type_name or type_name_of(msg)
-    if backend.name() == "rclpy" and not isinstance(msg, Message):
-        from rclpy.serialization import serialize_message
+    if not isinstance(msg, Message):
+        if backend.name() == "rclpy":
+            from rclpy.serialization import serialize_message
 
-        return serialize_message(msg)
-    _message_class(name)
+            return serialize_message(msg)
+        raise TypeError(f"cannot serialize {type(msg).__name__}: not a message")
+    name = type_name or msg.__msgtype__
     try:
         return bytes(typestore().serialize_cdr(msg, name))
     except (AttributeError, TypeError, ValueError, OverflowError) as exc:
@@ -250,12 +282,13 @@ def serialize(msg: Any, type_name: str | None = None) -> bytes:
 
 def deserialize(data: bytes | memoryview, type_name: str) -> Any:
     """A message from CDR bytes; raises ValueError naming the type when the bytes do not fit."""
-    name = normalize_type_name(type_name)
     if backend.name() == "rclpy":
         from rclpy.serialization import deserialize_message
 
-        return deserialize_message(bytes(data), get_message(name))
+        return deserialize_message(bytes(data), get_message(normalize_type_name(type_name)))
+    name = type_name if type_name in _known else normalize_type_name(type_name)
     _message_class(name)
+    _known.add(name)
     try:
         return typestore().deserialize_cdr(data, name)
     except Exception as exc:  # rosbags raises several kinds on garbage

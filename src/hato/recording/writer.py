@@ -411,6 +411,7 @@ class EpisodeWriter:
     def _run(self) -> None:
         inflight: collections.deque[tuple[str, int, Any]] = collections.deque()
         max_inflight = 2 * self._workers
+        encoding = 0
         last_flush = time.monotonic()
         while True:
             with self._cv:
@@ -425,16 +426,23 @@ class EpisodeWriter:
                 if item is not None:
                     self._queued_bytes -= len(item.data)
                 done = self._stop and not self._queue
-            if item is not None and not self.error:
+            if item is not None and self.error:
+                self._drop(item.topic)
+            elif item is not None:
                 if item.topic in self._compressed_topics:
                     assert self._pool is not None
                     inflight.append((item.topic, item.timestamp,
                                      self._pool.submit(self._encoder.encode, item.data)))
+                    encoding += 1
                 else:
                     inflight.append((item.topic, item.timestamp, item.data))
-            while inflight and (len(inflight) > max_inflight or item is None or done
+            # Write in arrival order; wait for an encoder only when all workers are busy (or
+            # nothing else is queued), so frames are compressed in parallel.
+            while inflight and (encoding > max_inflight or item is None or done
                                 or _ready(inflight[0][2])):
                 topic, stamp, payload = inflight.popleft()
+                if isinstance(payload, concurrent.futures.Future):
+                    encoding -= 1
                 self._write_one(topic, stamp, payload)
             if time.monotonic() - last_flush >= self.flush_interval_s and not self.error:
                 try:
