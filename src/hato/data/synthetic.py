@@ -7,6 +7,7 @@ values), so a consumer can tell exactly which message it picked for a given inst
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,7 +47,7 @@ def message_times(spec: SynthSpec, topic: str, rate: float) -> np.ndarray:
     delay = spec.delays.get(topic, 0.0)
     n = int(math.floor((spec.duration_s - delay) * rate)) + 1
     # Deterministic, slightly jittered receive times (up to 30% of a period), never reordered.
-    rng = np.random.default_rng(abs(hash(topic)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(topic.encode()))
     jitter = rng.uniform(0.0, 0.3, size=n) / rate
     return (spec.start_ns + np.round((delay + np.arange(n) / rate + jitter) * 1e9)).astype(
         np.int64)

@@ -252,8 +252,18 @@ def _message_class(type_name: str) -> type:
         return cls
 
 
+_classes: dict[str, type] = {}
+
+
 def get_message(type_name: str) -> type:
     """The message class for ``pkg/msg/Type`` on the active backend."""
+    cls = _classes.get(type_name)
+    if cls is None:
+        cls = _classes[type_name] = _lookup(type_name)
+    return cls
+
+
+def _lookup(type_name: str) -> type:
     name = normalize_type_name(type_name)
     if backend.name() == "rclpy":
         from rosidl_runtime_py.utilities import get_message as ros_get_message
