@@ -348,7 +348,7 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     down = np.array([0.0, 0.0, -1.0])
     above = 0.08 + rng.uniform(-0.01, 0.02)
     # The object sits a little ahead of the grasp centre: the thumb comes down just behind it.
-    palm_in = -0.010 + rng.uniform(-0.003, 0.003)
+    palm_in = -0.027 + rng.uniform(-0.003, 0.003)
     left_off = half - 0.02 + rng.uniform(-0.005, 0.005)  # the left takes the end part
     lift_to = np.array([rng.uniform(-0.04, 0.0), -0.48 + rng.uniform(-0.03, 0.03),
                         1.0 + rng.uniform(-0.02, 0.03)])
