@@ -26,7 +26,7 @@ def run(task: str, sim_seconds: float, cameras: bool) -> tuple[float, float | No
     from hato.graph import Parameter, convert
 
     params = [Parameter("task", value=task), Parameter("real_time", value=False),
-              Parameter("enable_cameras", value=cameras), Parameter("camera_hz", value=10.0),
+              Parameter("cameras", value=cameras), Parameter("camera_hz", value=10.0),
               Parameter("camera_height", value=rig.NETWORK_IMAGE_HEIGHT),
               Parameter("camera_width", value=rig.NETWORK_IMAGE_WIDTH)]
     node = SimBridge(parameter_overrides=params)

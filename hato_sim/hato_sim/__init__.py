@@ -1,0 +1,6 @@
+"""hato_sim: the MuJoCo twin of the HATO rig (two UR5e arms, two Ability Hands, three RGB-D
+cameras), the four paper tasks, and the sim bridge node that speaks the drivers' topics.
+
+``hato_sim.sim.Sim`` is the simulator without middleware; ``hato_sim.sim_bridge`` wraps it in a
+node; ``hato_sim.scripted`` holds scripted operators for tests and demonstrations.
+"""

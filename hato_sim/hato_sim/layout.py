@@ -18,7 +18,7 @@ RISER_CENTER_XY = (0.0, 0.02)
 # Task objects are laid out around this point on the table.
 WORKSPACE_CENTER = np.array([0.0, -0.45])
 # The fixed third-view ("head") camera: behind and above the arms, looking at the workspace.
-HEAD_CAMERA_POS = np.array([0.0, 0.12, 1.72])
+HEAD_CAMERA_POS = np.array([0.0, 0.40, 1.85])
 HEAD_CAMERA_TARGET = np.array([0.0, -0.52, 0.76])
 HEAD_CAMERA_FOVY = 58.0
 WRIST_CAMERA_FOVY = 58.0

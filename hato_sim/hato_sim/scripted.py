@@ -1,4 +1,4 @@
-"""Scripted motions for the simulated rig: a small IK and pose helpers.
+"""Scripted motions for the simulated rig: a small IK, Cartesian moves and scripted operators.
 
 Used by tests and tools that need to put a hand somewhere (press a block, pick an object) without
 an operator. Teleop has its own IK; this one only needs to be simple and reliable.
@@ -201,3 +201,81 @@ def stack_blocks(sim, grip: float = 0.2) -> None:
     go(c2 + [0, 0, 0.004], -0.008, 1.0, grip)  # set down
     go(c2 + [0, 0, 0.004], 0.05, 0.8)  # release
     go(c2 + [0, 0, 0.15], 0.05, 1.0)  # and back off
+
+
+def _object_axis(sim, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Position and long (body x) axis of a free body."""
+    p, q = sim.object_poses()[name]
+    w, x, y, z = q
+    axis = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+    return p, axis
+
+
+def _palm_down_pose(point: np.ndarray, axis: np.ndarray, radius: float, height: float,
+                    mcp_offset: float = -0.015) -> np.ndarray:
+    """Hand pose with the palm down on a lying cylinder, fingers across its axis (away from the
+    robot), the finger roots ``mcp_offset`` short of the grasp point."""
+    palm_end, pad = 0.115, 0.023  # hato.robot.ability_hand: MCP line, palm face from the axis
+    fwd = np.array([axis[1], -axis[0], 0.0])
+    if fwd[1] > 0:
+        fwd = -fwd
+    fwd /= np.linalg.norm(fwd)
+    y = np.array([0.0, 0.0, -1.0])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([np.cross(y, fwd), y, fwd])
+    T[:3, 3] = point + fwd * (mcp_offset - palm_end) + [0.0, 0.0, radius + pad + height]
+    return T
+
+
+def handover(sim, fingers: float = 0.9, pre: float = 0.3, thumb=(0.6, 0.3)) -> None:
+    """Scripted operator for slippery_handover: the right hand picks the object off the box with
+    a caging power grasp, brings it to the middle, the left hand grasps its other half, the right
+    hand lets go and backs off (about 11 s of simulated time)."""
+    from hato_sim.tasks import SlipperyHandover
+
+    r = SlipperyHandover.RADIUS
+    flex, rot = thumb
+    open_ = np.array([pre] * 4 + [flex * 0.8, rot])
+    closed = np.array([fingers] * 4 + [flex, rot])
+    empty = np.array([0.0, 0.0, 0.0, 0.0, 0.2, rot])
+
+    def grip(side, point, axis, other=None):
+        """Descend on ``point`` pre-shaped, then close."""
+        others = other or {}
+        move_hands(sim, {side: _palm_down_pose(point, axis, r, 0.002)}, 0.6,
+                   {side: open_, **others})
+        for g in np.linspace(0.0, 1.0, 25):
+            move_hands(sim, {side: _palm_down_pose(point, axis, r, 0.002)}, 0.02,
+                       {side: open_ + g * (closed - open_), **others})
+        sim.step(100)
+
+    p, axis = _object_axis(sim, "object")
+    right_at = p - axis * 0.045  # the right hand takes the half nearer to it (-x)
+    if axis[0] < 0:
+        right_at = p + axis * 0.045
+    move_hands(sim, {"right": _palm_down_pose(right_at, axis, r, 0.06)}, 2.0, {"right": open_})
+    grip("right", right_at, axis)
+    # lift and bring it to the middle, level
+    T = _palm_down_pose(right_at, axis, r, 0.15)
+    move_hands(sim, {"right": T}, 1.0, {"right": closed})
+    mid = T.copy()
+    mid[:3, 3] += [0.10, 0.0, 0.0]
+    move_hands(sim, {"right": mid}, 1.5, {"right": closed})
+    # the left hand comes from above onto the other half
+    p, axis = _object_axis(sim, "object")
+    sgn = 1.0 if axis[0] >= 0 else -1.0
+    left_at = p + sgn * axis * 0.05
+    hold = {"right": closed}
+    above = _palm_down_pose(left_at, axis, r, 0.15)
+    above[:3, 3] += [0.10, 0.0, 0.0]
+    move_hands(sim, {"left": above}, 2.0, {"left": open_, **hold})
+    move_hands(sim, {"left": _palm_down_pose(left_at, axis, r, 0.06)}, 1.0, {"left": open_, **hold})
+    grip("left", left_at, axis, hold)
+    # the right hand opens and backs off
+    keep = _palm_down_pose(left_at, axis, r, 0.002)
+    for g in np.linspace(1.0, 0.0, 25):
+        move_hands(sim, {"left": keep}, 0.02,
+                   {"left": closed, "right": empty + g * (closed - empty)})
+    away = hand_pose_world(sim, "right")
+    away[:3, 3] += [-0.15, 0.05, 0.08]
+    move_hands(sim, {"right": away, "left": keep}, 1.0, {"right": empty, "left": closed})

@@ -8,7 +8,6 @@ the arm flange in the arm base frame. The sim bridge node is a thin wrapper arou
 from __future__ import annotations
 
 import math
-import os
 
 import mujoco
 import numpy as np
@@ -16,20 +15,19 @@ import numpy as np
 from hato import rig
 from hato.robot import ability_hand
 from hato_sim import scene
-from hato_sim.tasks import HANDS, Snapshot, Task, TaskMonitor, make_task
+from hato_sim.render import RgbdRenderer
+from hato_sim.tasks import Snapshot, Task, TaskMonitor, make_task
 
 # Touch model: idle baseline (per sensor, drawn at reset) + gain * normal force + noise.
 TOUCH_GAIN_PER_N = 450.0
 TOUCH_NOISE_STD = 6.0
 # Detectors run at this rate (they need contacts, which are cheap to read but not free).
 DETECT_HZ = 50.0
+# Depth beyond this reads 0 (no return), as on a RealSense.
+DEPTH_MAX_M = 10.0
 # The arm setpoint follows each new command over the interval since the previous command (a
 # servoJ-like lookahead), never faster than the rated joint speed.
 MAX_COMMAND_INTERVAL_S = 0.1
-
-
-def _ensure_gl() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 class Sim:
@@ -53,7 +51,7 @@ class Sim:
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
         self.task: Task | None = None
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, int], RgbdRenderer] = {}
         self.episode = 0
         self.reset(task, seed, init)
 
@@ -67,6 +65,7 @@ class Sim:
         J, A, B = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_BODY
         self._arm_qadr, self._arm_vadr, self._arm_pos_act, self._arm_vel_act = {}, {}, {}, {}
         self._hand_qadr, self._hand_act, self._pip_qadr, self._touch_adr = {}, {}, {}, {}
+        self._hand_vadr = {}
         self._base_T, self._tool_body, self._palm_site = {}, {}, {}
         for s in rig.SIDES:
             jids = [name(J, j) for j in rig.arm_joint_names(s)]
@@ -76,6 +75,7 @@ class Sim:
             self._arm_vel_act[s] = np.array([name(A, f"{j}_vel") for j in rig.arm_joint_names(s)])
             hj = [name(J, j) for j in rig.hand_joint_names(s)]
             self._hand_qadr[s] = np.array([m.jnt_qposadr[j] for j in hj])
+            self._hand_vadr[s] = np.array([m.jnt_dofadr[j] for j in hj])
             self._hand_act[s] = np.array([name(A, f"{j}_pos") for j in rig.hand_joint_names(s)])
             self._pip_qadr[s] = np.array(
                 [m.jnt_qposadr[name(J, f"{s}_hand_{f}_pip")] for f in rig.FINGERS[:4]])
@@ -99,6 +99,10 @@ class Sim:
             raise RuntimeError("scene must list the arm servos contiguously (left then right)")
         self._pos_slice = slice(int(pos[0]), int(pos[0]) + n)
         self._vel_slice = slice(int(vel[0]), int(vel[0]) + n)
+        self._camera_id = {c: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c)
+                           for c in rig.CAMERAS}
+        if min(self._camera_id.values()) < 0:
+            raise RuntimeError(f"scene is missing a camera of {rig.CAMERAS}")
         # Contact bookkeeping: which detector entity each geom belongs to.
         self._geom_entity: list[str | None] = []
         hand_root = {s: name(B, f"{s}_hand") for s in rig.SIDES}
@@ -308,6 +312,11 @@ class Sim:
         """Hand joints in hardware-convention radians, hato.rig order."""
         return ability_hand.sim_to_hardware_rad(self.data.qpos[self._hand_qadr[rig.check_side(side)]])
 
+    def hand_qd(self, side: str) -> np.ndarray:
+        """Hand joint velocities in hardware-convention rad/s, hato.rig order."""
+        return ability_hand.sim_to_hardware_rate(
+            self.data.qvel[self._hand_vadr[rig.check_side(side)]])
+
     def hand_sim_q(self, side: str) -> np.ndarray:
         return self.data.qpos[self._hand_qadr[rig.check_side(side)]].copy()
 
@@ -377,15 +386,13 @@ class Sim:
         return self.monitor.success
 
     # --- cameras -----------------------------------------------------------------------------
-    def _renderer(self, h: int, w: int) -> mujoco.Renderer:
+    def _renderer(self, h: int, w: int) -> RgbdRenderer:
         key = (h, w)
         r = self._renderers.get(key)
         if r is None:
-            _ensure_gl()
-            if h > self.model.vis.global_.offheight or w > self.model.vis.global_.offwidth:
-                self.model.vis.global_.offheight = max(h, self.model.vis.global_.offheight)
-                self.model.vis.global_.offwidth = max(w, self.model.vis.global_.offwidth)
-            r = mujoco.Renderer(self.model, h, w)
+            g = self.model.vis.global_
+            g.offheight, g.offwidth = max(h, g.offheight), max(w, g.offwidth)
+            r = RgbdRenderer(self.model, h, w)
             self._renderers[key] = r
         return r
 
@@ -398,20 +405,13 @@ class Sim:
         w = int(width or self.camera_width)
         if h <= 0 or w <= 0:
             raise ValueError(f"camera size must be positive, got {h}x{w}")
-        r = self._renderer(h, w)
         self._sync()
-        r.update_scene(self.data, camera=camera)
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        rgb = r.render().copy()
-        dmm = None
-        if depth:
-            r.enable_depth_rendering()
-            r.update_scene(self.data, camera=camera)
-            z = r.render()
-            r.disable_depth_rendering()
-            dmm = np.where((z > 0.0) & (z < 10.0), np.rint(z * 1000.0), 0.0).astype(np.uint16)
-        return rgb, dmm
+        rgb, dist = self._renderer(h, w).render(self.data, self._camera_id[camera], depth)
+        if dist is None:
+            return rgb, None
+        # like a RealSense z16 stream: millimetres, 0 where nothing is in range
+        valid = (dist > 0.0) & (dist < DEPTH_MAX_M)
+        return rgb, np.where(valid, np.rint(dist * 1000.0), 0.0).astype(np.uint16)
 
     def camera_intrinsics(self, camera: str, height: int | None = None,
                           width: int | None = None) -> np.ndarray:
@@ -432,6 +432,3 @@ class Sim:
 
     def close(self) -> None:
         self.close_renderers()
-
-    def hands(self) -> tuple[str, ...]:
-        return HANDS

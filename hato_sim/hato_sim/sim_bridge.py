@@ -52,8 +52,8 @@ class SimBridge(Node):
         self.objects_hz = float(_param(self, "objects_hz", 30.0, "/sim/objects rate (Hz)"))
         h = int(_param(self, "camera_height", rig.CAMERA_HEIGHT, "camera image height (px)"))
         w = int(_param(self, "camera_width", rig.CAMERA_WIDTH, "camera image width (px)"))
-        enable = bool(_param(self, "enable_cameras", True, "render and publish cameras at all"))
-        cams = list(_param(self, "cameras", list(rig.CAMERAS),
+        enable = bool(_param(self, "cameras", True, "render and publish the cameras at all"))
+        cams = list(_param(self, "camera_names", list(rig.CAMERAS),
                            f"which cameras to render, of {list(rig.CAMERAS)}"))
         self.publish_depth = bool(_param(self, "publish_depth", True, "publish depth images"))
         self.command_timeout = float(_param(
@@ -218,7 +218,7 @@ class SimBridge(Node):
                 rig.arm_joint_names(s), with_velocity=True)
             out[topics.arm_eef_pose(s)] = fastmsg.pose_stamped_template(f"{s}_base")
             out[topics.hand_joint_states(s)] = fastmsg.joint_state_template(
-                rig.hand_joint_names(s), with_velocity=False)
+                rig.hand_joint_names(s), with_velocity=True)
             out[topics.hand_touch(s)] = fastmsg.touch_template(list(rig.FINGERS),
                                                                rig.TOUCH_PER_FINGER)
         return out
@@ -246,6 +246,7 @@ class SimBridge(Node):
             t = tpl[topics.hand_joint_states(s)]
             t.set_stamp(sec, nsec)
             t["position"] = sim.hand_q(s)
+            t["velocity"] = sim.hand_qd(s)
             pubs[topics.hand_joint_states(s)].publish(t.bytes())
             t = tpl[topics.hand_touch(s)]
             t.set_stamp(sec, nsec)

@@ -37,6 +37,7 @@ class ArmCounters:
     rejected_inputs: int = 0
     velocity_limited: int = 0
     engagements: int = 0
+    resyncs: int = 0
     last_error: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -49,7 +50,8 @@ class ArmTeleop:
                  quest_rotation: np.ndarray | None = None, base_yaw: float | None = None,
                  max_joint_velocity: float | np.ndarray = 1.5, max_deviation: float = 0.5,
                  rate_hz: float = 100.0, delta_gain: float = 1.0,
-                 ik: ArmIK | None = None, rotation_enabled: bool = True):
+                 ik: ArmIK | None = None, rotation_enabled: bool = True,
+                 resync_threshold: float = 0.3):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -68,6 +70,9 @@ class ArmTeleop:
         self.vmax = vmax
         self.max_deviation = float(max_deviation)
         self.delta_gain = float(delta_gain)
+        # Released and the arm is this far (rad) from the held command: something else moved
+        # it (a sim reset, a hand guide): hold where it is instead of dragging it back.
+        self.resync_threshold = float(resync_threshold)
         self.ik = ik or ArmIK(side)
         self.clutch = ClutchMapper(side, translation_scale, quest_rotation, base_yaw,
                                    rotation_enabled=rotation_enabled)
@@ -119,8 +124,11 @@ class ArmTeleop:
         if ev.rising:
             self.counters.engagements += 1
         if target is None:
-            hold.engaged = False
-            return hold
+            if float(np.abs(q_meas - self.q_cmd).max()) > self.resync_threshold:
+                self.counters.resyncs += 1
+                self.reset(q_meas)
+            return ArmStepResult(None if self.mode == "eef" else self.q_cmd.copy(), None,
+                                 False, False)
         try:
             check_pose(target, "EEF target")
         except ValueError as e:

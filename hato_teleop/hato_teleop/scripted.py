@@ -349,7 +349,10 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     above = 0.08 + rng.uniform(-0.01, 0.02)
     # The object sits a little ahead of the grasp centre: the thumb comes down just behind it.
     palm_in = -0.027 + rng.uniform(-0.003, 0.003)
-    left_off = half - 0.02 + rng.uniform(-0.005, 0.005)  # the left takes the end part
+    # Each hand takes one half, its thumb on the middle side (off-centre pinches hold).
+    right_off = 0.045 + rng.uniform(-0.005, 0.005)
+    left_off = 0.045 + rng.uniform(-0.005, 0.005)
+    del half
     lift_to = np.array([rng.uniform(-0.04, 0.0), -0.48 + rng.uniform(-0.03, 0.03),
                         1.0 + rng.uniform(-0.02, 0.03)])
     thumb = (float(rng.uniform(0.15, 0.25)), float(rng.uniform(0.45, 0.55)))
@@ -383,21 +386,24 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         return f
 
     grip_r = float(rng.uniform(0.65, 0.8))
-    grip_l = float(rng.uniform(0.65, 0.8))
+    grip_l = float(rng.uniform(0.75, 0.9))
     R, L = "right", "left"
     return [
-        Phase("reach", 1.4, {R: ArmAction(pinch(R, 0.0, above), grip=0.0, thumb=thumb)}),
-        Phase("descend", 0.9, {R: ArmAction(pinch(R, 0.0, 0.003), correct=False)},
+        Phase("reach", 1.4, {R: ArmAction(pinch(R, right_off, above), grip=0.0, thumb=thumb)}),
+        Phase("descend", 0.9, {R: ArmAction(pinch(R, right_off, 0.003), correct=False)},
               settle=0.15),
         Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
-        Phase("lift", 1.2, {R: ArmAction(carried, correct=False)}, settle=0.2),
+        Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
+        Phase("carry", 1.6, {R: ArmAction(carried, correct=False)}, settle=0.3),
         Phase("receive_reach", 1.4, {L: ArmAction(pinch(L, left_off, above), grip=0.0,
                                                   thumb=thumb)}),
-        Phase("receive_descend", 0.8, {L: ArmAction(pinch(L, left_off, 0.003), correct=False)},
+        Phase("receive_descend", 0.8, {L: ArmAction(pinch(L, left_off, -0.002), correct=False)},
               settle=0.15),
         Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l)}, settle=0.3),
-        Phase("release", 0.5, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.0))}, settle=0.2),
-        Phase("retreat", 1.0, {R: ArmAction(moved(R, [-0.10, 0.04, 0.08]), correct=False)},
+        Phase("release", 0.6, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.0))}, settle=0.3),
+        # Straight up first: the open fingers and thumb must not drag the object along.
+        Phase("retreat", 0.8, {R: ArmAction(moved(R, [0.0, 0.0, 0.07]), correct=False)}),
+        Phase("away", 0.8, {R: ArmAction(moved(R, [-0.10, 0.02, 0.02]), correct=False)},
               settle=1.5),
     ]
 

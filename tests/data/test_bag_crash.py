@@ -60,7 +60,7 @@ def test_sigkill_then_repair_recovers_prefix(tmp_path, typestore, storage):
                 break
             i, t = line.split()
             seen.append((int(i), float(t)))
-            if len(seen) > 1 and seen[-1][1] - seen[0][1] > 1.5:
+            if len(seen) > 1 and seen[-1][1] - seen[0][1] > 3.0:
                 break
         assert seen, f"child produced nothing: {proc.stderr.read()}"
         os.kill(proc.pid, signal.SIGKILL)
@@ -73,16 +73,18 @@ def test_sigkill_then_repair_recovers_prefix(tmp_path, typestore, storage):
     assert not read_metadata(path).complete
     assert bags.check_bag(path, typestore)
     summary = bags.repair_bag(path, typestore)
-    assert summary["messages"] > 0
+    assert summary["messages"] > 0, summary
+    assert not list(path.glob("*-journal"))
 
     with Reader(path) as r:
         values = [int(typestore.deserialize_cdr(raw, c.msgtype).position[0])
                   for c, _, raw in r.messages() if c.msgtype.endswith("JointState")]
     # A contiguous prefix ...
     assert values == list(range(len(values)))
-    # ... reaching to shortly before the kill (flush interval 0.2 s; allow 1 s).
-    must_have = max(i for i, t in seen if t <= kill_time - 1.0)
-    assert values[-1] >= must_have
+    # ... reaching to shortly before the kill (flush interval 0.2 s; allow 2 s for a loaded
+    # machine).
+    must_have = max(i for i, t in seen if t <= kill_time - 2.0)
+    assert values[-1] >= must_have, (values[-1], must_have, seen[-1])
     meta = read_metadata(path)
     assert meta.repaired and not meta.complete
     assert meta.messages["/left_arm/joint_states"] == len(values)

@@ -128,3 +128,12 @@ def test_start_failure_is_reported_not_raised(tmp_path, typestore):
     assert not r.start()
     assert "could not start episode" in r.status()["last_error"]
     assert not r.recording
+
+
+def test_task_status_arriving_after_start_still_names_the_episode(rec, typestore):
+    rec.start()
+    rec.on_task_status({"task": "tower_block_stacking", "seed": 5, "init": "rare",
+                        "episode": 0, "pickup": False, "success": False})
+    meta = rec.stop()
+    assert meta.task == "tower_block_stacking" and meta.seed == 5 and meta.init == "rare"
+    assert meta.success_detected is False

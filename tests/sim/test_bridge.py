@@ -141,7 +141,7 @@ def test_bridge_arm_holds_when_commands_stop(graph_context):
     from hato_sim.sim_bridge import SimBridge
 
     node = SimBridge(parameter_overrides=[
-        Parameter("real_time", value=False), Parameter("enable_cameras", value=False),
+        Parameter("real_time", value=False), Parameter("cameras", value=False),
         Parameter("command_timeout", value=0.05)])
     try:
         sim = node.sim
@@ -166,7 +166,7 @@ def test_bridge_rejects_bad_parameters(graph_context):
     with pytest.raises(ValueError, match="unknown task"):
         SimBridge(parameter_overrides=[Parameter("task", value="juggling")])
     with pytest.raises(ValueError, match="unknown cameras"):
-        SimBridge(parameter_overrides=[Parameter("cameras", value=["nose"])])
+        SimBridge(parameter_overrides=[Parameter("camera_names", value=["nose"])])
     with pytest.raises(ValueError, match="state_hz"):
         SimBridge(parameter_overrides=[Parameter("state_hz", value=-1.0)])
 
@@ -207,7 +207,7 @@ def test_pre_serialised_state_messages_equal_ordinary_serialisation():
 def test_bridge_in_real_time_mode_does_not_run_ahead_of_the_wall_clock(graph_context):
     from hato_sim.sim_bridge import SimBridge
 
-    node = SimBridge(parameter_overrides=[Parameter("enable_cameras", value=False)])
+    node = SimBridge(parameter_overrides=[Parameter("cameras", value=False)])
     ex = executors.SingleThreadedExecutor()
     ex.add_node(node)
     try:

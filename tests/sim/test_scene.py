@@ -167,3 +167,63 @@ def test_touch_idles_in_free_space_and_reads_contact_when_a_fingertip_presses_a_
     assert rig.FINGERS[pressed] in ("index", "middle", "ring", "pinky")
     # the other hand, in free space, still reads idle
     assert sim.touch("right").max() <= rig.TOUCH_IDLE_RANGE[1]
+
+
+def test_cameras_render_colour_and_metric_depth(stacking_sim):
+    from hato_sim import layout
+
+    sim = stacking_sim
+    sim.reset("block_stacking", 0)
+    h, w = 120, 160
+    for cam in rig.CAMERAS:
+        rgb, depth = sim.render(cam, h, w)
+        assert rgb.shape == (h, w, 3) and rgb.dtype == np.uint8
+        assert depth.shape == (h, w) and depth.dtype == np.uint16
+        assert rgb.std() > 10  # not a blank frame
+    # The head camera's optical axis meets the table top: the centre pixel reads that distance
+    # (z16 depth is along the optical axis).
+    rgb, depth = sim.render("head", h, w)
+    p, t = layout.HEAD_CAMERA_POS, layout.HEAD_CAMERA_TARGET
+    axis = (t - p) / np.linalg.norm(t - p)
+    expected = (layout.TABLE_TOP_Z - p[2]) / axis[2]
+    centre = depth[h // 2 - 1:h // 2 + 1, w // 2 - 1:w // 2 + 1].mean() / 1000.0
+    assert abs(centre - expected) < 0.01
+    # The wrist cameras see their own hand close by.
+    _, d = sim.render("left_wrist", h, w)
+    assert 0 < np.percentile(d[d > 0], 5) < 200
+    K = sim.camera_intrinsics("head", h, w)
+    assert K[0, 2] == w / 2 and K[1, 2] == h / 2 and K[0, 0] == K[1, 1] > 0
+    with pytest.raises(ValueError, match="unknown camera"):
+        sim.render("tail")
+
+
+def test_hand_velocity_is_the_rate_of_the_hardware_position(stacking_sim):
+    sim = stacking_sim
+    sim.reset("block_stacking", 0)
+    sim.set_hand_targets("left", [0.8, 0.8, 0.8, 0.8, 0.9, 0.9], normalized=True)
+    sim.step(40)
+    q0, v = sim.hand_q("left"), sim.hand_qd("left")
+    sim.step(1)
+    np.testing.assert_allclose((sim.hand_q("left") - q0) / sim.timestep, v, rtol=0.1, atol=0.05)
+    assert v[:4].min() > 0.5 and v[5] > 0.5  # closing, rotator positive in hardware units
+
+
+def test_sim_view_writes_colour_and_depth_pngs_of_every_camera(tmp_path):
+    import argparse
+
+    import cv2
+
+    from hato_sim import cli
+
+    parser = argparse.ArgumentParser()
+    cli.register(parser.add_subparsers())
+    args = parser.parse_args(["sim", "view", "--task", "slippery_handover", "--seed", "2",
+                              "--out", str(tmp_path), "--height", "96", "--width", "128"])
+    assert args.func(args) == 0
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == sorted(f"slippery_handover_2_{c}_{k}.png" for c in rig.CAMERAS
+                           for k in ("color", "depth"))
+    img = cv2.imread(str(tmp_path / "slippery_handover_2_head_color.png"))
+    assert img.shape == (96, 128, 3) and img.std() > 10
+    bad = parser.parse_args(["sim", "view", "--task", "juggling", "--out", str(tmp_path)])
+    assert bad.func(bad) == 2

@@ -286,3 +286,19 @@ def test_steak_in_the_pan_is_not_served_and_on_the_plate_it_is():
         assert sim.success
     finally:
         sim.close()
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_scripted_bimanual_operator_completes_the_slippery_handover(seed):
+    from hato_sim import scripted
+
+    sim = Sim("slippery_handover", seed, camera_height=60, camera_width=80)
+    try:
+        scripted.handover(sim)
+        sim.step(int((STABLE_S + 0.3) / sim.timestep))
+        assert sim.pickup and sim.success
+        s = sim.snapshot()
+        assert s.touching("object", "left_hand") and not s.touching("object", "right_hand")
+        assert sim.touch("left").max() > rig.TOUCH_CONTACT_THRESHOLD  # the receiver feels it
+    finally:
+        sim.close()

@@ -171,3 +171,17 @@ def test_bad_parameters_are_clear_errors():
         ArmTeleop("left", max_joint_velocity=10.0)
     with pytest.raises(ValueError, match="rate_hz"):
         ArmTeleop("left", rate_hz=0.0)
+
+
+def test_released_arm_moved_elsewhere_is_held_where_it_is_not_dragged_back():
+    arm = ArmTeleop("left")
+    q = rig.arm_reset_rad("left")
+    arm.step(engaged_controller(), 0.0, q)
+    # The arm was put somewhere else (a sim reset to another pose) while released.
+    q_far = q + np.array([0.6, -0.4, 0.0, 0.3, 0.0, 0.0])
+    r = arm.step(engaged_controller(), 0.0, q_far)
+    np.testing.assert_allclose(r.q_command, q_far)
+    assert arm.counters.resyncs == 1
+    # A small tracking lag is not a reason to move the held command.
+    r = arm.step(engaged_controller(), 0.0, q_far + 0.02)
+    np.testing.assert_allclose(r.q_command, q_far)

@@ -304,7 +304,9 @@ def _salvage_mcap(file: Path) -> Salvaged:
 
 
 def _salvage_sqlite(file: Path) -> Salvaged:
-    con = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
+    # Read-write on purpose: opening rolls back a transaction the crash left in the journal,
+    # which leaves exactly the committed (flushed) prefix.
+    con = sqlite3.connect(f"file:{file}", uri=True)
     try:
         rows = con.execute(
             "SELECT id, name, type, offered_qos_profiles FROM topics ORDER BY id").fetchall()
@@ -403,6 +405,8 @@ def repair_bag(path: Path | str, typestore: Any = None, keep_damaged: bool = Fal
         file.rename(file.with_name(file.name + ".damaged"))
     else:
         file.unlink()
+    for suffix in ("-journal", "-wal", "-shm"):  # never let an old journal meet the new file
+        file.with_name(file.name + suffix).unlink(missing_ok=True)
     target = path / f"{path.name}{file.suffix}"
     new_file.rename(target)
     meta_text = (tmp / "metadata.yaml").read_text()

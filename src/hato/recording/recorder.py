@@ -237,7 +237,13 @@ class Recorder:
             updates = dict(extra or {})
             if "success" in updates:
                 updates["success_marked"] = bool(updates.pop("success"))
-            if self.task_status.get("task"):
+            st = self.task_status
+            if st.get("task") and not w.meta.task:
+                # The simulation's first status came only after the start.
+                updates.setdefault("task", str(st["task"]))
+                updates.setdefault("seed", int(st.get("seed", 0)))
+                updates.setdefault("init", str(st.get("init", "")))
+            if st.get("task"):
                 updates.setdefault("success_detected", self._success_seen)
                 updates.setdefault("pickup_detected", self._pickup_seen)
             updates["end_time_ns"] = self.clock_ns()

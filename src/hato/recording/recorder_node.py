@@ -85,6 +85,8 @@ class RecorderNode(Node):
         queue_mb = p("queue_mb", 1024.0, "bytes (MiB) the write queue holds before dropping")
         flush = p("flush_interval", 1.0, "seconds between flushes (what a crash can lose)")
         workers = p("compress_workers", 2, "threads compressing images")
+        nice = p("writer_nice", 10, "nice increment of the writer/encoder threads (0: none), so "
+                                    "message reception keeps priority")
         operator = p("operator", "", "operator name stored with every episode")
         topic_text = p("topics", "", "comma-separated topics (name or name:pkg/msg/Type); "
                                      "empty = the topic table's recorded topics")
@@ -108,7 +110,8 @@ class RecorderNode(Node):
             self.recorded,
             {"storage": storage, "compress_images": compress, "jpeg_quality": int(jpeg_quality),
              "queue_size": int(queue_size), "queue_mb": float(queue_mb),
-             "flush_interval_s": float(flush), "compress_workers": int(workers)},
+             "flush_interval_s": float(flush), "compress_workers": int(workers),
+             "writer_nice": int(nice)},
             operator=operator,
             button_map=buttons,
             clock_ns=lambda: now_ns(self),

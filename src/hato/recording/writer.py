@@ -16,6 +16,7 @@ import concurrent.futures
 import errno
 import json
 import logging
+import os
 import shutil
 import threading
 import time
@@ -155,6 +156,7 @@ class EpisodeWriter:
         queue_mb: float = 1024.0,
         flush_interval_s: float = 1.0,
         compress_workers: int = 2,
+        writer_nice: int = 10,
     ) -> None:
         if storage not in STORAGES:
             raise ValueError(f"storage must be one of {sorted(STORAGES)}, got {storage!r}")
@@ -185,6 +187,7 @@ class EpisodeWriter:
         self._encoder = (ImageEncoder(typestore, compress_images, jpeg_quality)
                          if compress_images != "none" else None)
         self._workers = max(1, int(compress_workers))
+        self.writer_nice = int(writer_nice)
         self._pool: concurrent.futures.ThreadPoolExecutor | None = None
         self._queue: collections.deque[_Item] = collections.deque()
         self._queued_bytes = 0
@@ -212,8 +215,8 @@ class EpisodeWriter:
         self._open_error: BaseException | None = None
         self._final = "abort"
         if self._encoder is not None:
-            self._pool = concurrent.futures.ThreadPoolExecutor(self._workers,
-                                                               thread_name_prefix="bag-encode")
+            self._pool = concurrent.futures.ThreadPoolExecutor(
+                self._workers, thread_name_prefix="bag-encode", initializer=self._lower_priority)
         self._thread = threading.Thread(target=self._thread_main, name=f"bag-{self.path.name}",
                                         daemon=True)
         self._thread.start()
@@ -245,7 +248,17 @@ class EpisodeWriter:
             raise
         self._writer = writer
 
+    def _lower_priority(self) -> None:
+        """Writing and encoding yield the CPU to message reception (Linux per-thread nice): the
+        queue absorbs a backlog, a starved receiver loses messages for good."""
+        if self.writer_nice > 0 and hasattr(os, "setpriority"):
+            try:
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.writer_nice)
+            except OSError:
+                pass
+
     def _thread_main(self) -> None:
+        self._lower_priority()
         try:
             self._open_bag()
         except BaseException as e:  # noqa: BLE001 - handed to open()

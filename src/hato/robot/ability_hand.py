@@ -102,6 +102,12 @@ def sim_to_hardware_rad(sim: np.ndarray) -> np.ndarray:
     return np.deg2rad(frac * _UPPER)
 
 
+def sim_to_hardware_rate(sim_rate: np.ndarray) -> np.ndarray:
+    """Sim joint velocities (rad/s) to hardware-convention rad/s (the same linear map's slope)."""
+    start, end = _sim_span()
+    return np.asarray(sim_rate, dtype=float) * np.deg2rad(_UPPER) / (end - start)
+
+
 def _fmt(v) -> str:
     return " ".join(f"{float(x):.8g}" for x in np.ravel(v))
 

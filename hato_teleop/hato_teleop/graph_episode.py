@@ -1,0 +1,104 @@
+"""One scripted teleop episode through the whole graph, every node in its own process.
+
+Starts the ``teleop`` role of hato.roles with the sim as the rig and the scripted Quest source
+(sim bridge, quest_reader, two arm_ik_controllers, two hand_controllers), watches
+/sim/task_status and reports how the episode went. Used by the graph test and by
+``bench/teleop_scripted.py``. The caller picks the DDS domain (ROS_DOMAIN_ID in the environment).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+from hato import roles, topics
+
+
+@dataclass
+class GraphEpisode:
+    task: str
+    seed: int
+    success: bool
+    pickup: bool
+    sim_time: float  # seconds of simulated episode time seen
+    wall_time: float
+    status_messages: int
+
+
+def node_commands(task: str, seed: int, real_time: bool = False) -> list[tuple[str, list[str]]]:
+    """(name, argv) of every node of the scripted teleop role."""
+    opts = roles.RoleOptions(driver="sim", task=task, seed=seed, source="scripted",
+                             real_time=real_time, cameras=False)
+    out = []
+    for spec in roles.build("teleop", opts):  # cameras off: the operator needs no images
+        out.append((spec.name, spec.command(sys.executable)))
+    return out
+
+
+def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 240.0,
+        real_time: bool = False, log_dir: str | None = None) -> GraphEpisode:
+    """Run one episode; the processes are always stopped before this returns."""
+    from hato import graph
+    from hato.graph.msgs import get_message
+
+    TaskStatus = get_message("hato_msgs/msg/TaskStatus")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env.setdefault("MUJOCO_GL", "egl")
+    procs: list[subprocess.Popen] = []
+    logs = []
+    state = {"success": False, "pickup": False, "elapsed": 0.0, "n": 0}
+    t0 = time.monotonic()
+    node = None
+    started_here = not graph.ok()
+    try:
+        for name, cmd in node_commands(task, seed, real_time):
+            out = subprocess.DEVNULL
+            if log_dir:
+                out = open(os.path.join(log_dir, f"{name}.log"), "w")  # noqa: SIM115
+                logs.append(out)
+            procs.append(subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT))
+        if started_here:
+            graph.init(args=[])
+        node = graph.Node(f"teleop_episode_watch_{os.getpid()}")
+
+        def on_status(msg) -> None:
+            if msg.task != task or int(msg.seed) != seed:
+                return
+            state["n"] += 1
+            state["elapsed"] = float(msg.elapsed)
+            state["pickup"] = state["pickup"] or bool(msg.pickup)
+            state["success"] = state["success"] or bool(msg.success)
+
+        node.create_subscription(TaskStatus, topics.SIM_TASK_STATUS, on_status,
+                                 graph.topic_qos(topics.SIM_TASK_STATUS))
+        ex = graph.executors.SingleThreadedExecutor()
+        ex.add_node(node)
+        while time.monotonic() - t0 < wall_timeout:
+            ex.spin_once(timeout_sec=0.1)
+            if state["success"] or state["elapsed"] >= max_sim_time:
+                break
+            dead = [p for p in procs if p.poll() is not None]
+            if dead:
+                raise RuntimeError(f"a teleop node exited early (status {dead[0].returncode}):"
+                                   f" {' '.join(dead[0].args[:3])}")
+        ex.shutdown()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in logs:
+            f.close()
+        if node is not None:
+            node.destroy_node()
+        if started_here and graph.ok():
+            graph.shutdown()
+    return GraphEpisode(task, seed, state["success"], state["pickup"], state["elapsed"],
+                        time.monotonic() - t0, state["n"])
