@@ -159,8 +159,10 @@ def transport_baseline(duration: float) -> dict:
 
 
 def _command(text: str) -> None:
-    subprocess.run([sys.executable, "-m", "hato.cli.main", "record", *text.split(),
-                    "--timeout", "20"], check=True, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "hato.cli.main", "record", *text.split(),
+                        "--timeout", "30"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"hato record {text} failed: {r.stdout} {r.stderr}")
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -191,6 +193,10 @@ def run_once(out: Path, duration: float, compress: str) -> dict:
         sent = json.loads(pub.stdout.readline())
         time.sleep(1.0)  # let the last frames arrive
         _command("stop")
+        # The recorder finishes the bag in the background (a compression backlog may remain).
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and not list(out.glob("*/metadata.yaml")):
+            time.sleep(0.2)
         cpu = _cpu_seconds(rec.pid)
     finally:
         pub.wait(timeout=30)

@@ -150,6 +150,7 @@ class _ArmState:
         self.goal: np.ndarray | None = None
         self.bend = np.zeros(3)
         self.bias = np.zeros(3)  # the operator's learned correction (world, m)
+        self.drift = np.zeros(3)
         self.correct = True
 
 
@@ -292,7 +293,10 @@ class ScriptedOperator:
         tool_base = np.linalg.inv(base_pose(a.side)) @ tool_world
         if a.trigger > 0.5:
             c = a.mapper.controller_for_target(tool_base)
-            c[:3, 3] += self.rng.normal(0.0, 0.0003, 3)  # hand tremor
+            # Hand drift: slow, smooth wander of a few tenths of a millimetre (a human hand
+            # is not still, but it does not vibrate at the frame rate either).
+            a.drift = 0.97 * a.drift + self.rng.normal(0.0, 0.00004, 3)
+            c[:3, 3] += a.drift
             a.ctrl = c
         # Grip: press proportionally over the first part of the phase.
         g = min(1.0, s / 0.6) if s >= 0 else 0.0
@@ -353,8 +357,8 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     right_off = 0.045 + rng.uniform(-0.005, 0.005)
     left_off = 0.045 + rng.uniform(-0.005, 0.005)
     del half
-    lift_to = np.array([rng.uniform(-0.04, 0.0), -0.48 + rng.uniform(-0.03, 0.03),
-                        1.0 + rng.uniform(-0.02, 0.03)])
+    lift_to = np.array([rng.uniform(-0.10, -0.06), -0.47 + rng.uniform(-0.02, 0.02),
+                        0.99 + rng.uniform(-0.02, 0.02)])
     thumb = (float(rng.uniform(0.15, 0.25)), float(rng.uniform(0.45, 0.55)))
 
     def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -393,8 +397,9 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         Phase("descend", 0.9, {R: ArmAction(pinch(R, right_off, 0.003), correct=False)},
               settle=0.15),
         Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
-        Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
-        Phase("carry", 1.6, {R: ArmAction(carried, correct=False)}, settle=0.3),
+        Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False,
+                                         thumb=(thumb[0], thumb[1] + 0.1))}),
+        Phase("carry", 1.8, {R: ArmAction(carried, correct=False)}, settle=0.3),
         Phase("receive_reach", 1.4, {L: ArmAction(pinch(L, left_off, above), grip=0.0,
                                                   thumb=thumb)}),
         Phase("receive_descend", 0.8, {L: ArmAction(pinch(L, left_off, -0.002), correct=False)},

@@ -137,3 +137,29 @@ def test_task_status_arriving_after_start_still_names_the_episode(rec, typestore
     meta = rec.stop()
     assert meta.task == "tower_block_stacking" and meta.seed == 5 and meta.init == "rare"
     assert meta.success_detected is False
+
+
+def test_background_close_reports_idle_at_once(tmp_path, typestore, monkeypatch):
+    import time
+
+    from hato.recording import EpisodeWriter
+
+    real = EpisodeWriter._store
+    monkeypatch.setattr(EpisodeWriter, "_store",
+                        lambda self, *a: (time.sleep(0.01), real(self, *a)))
+    changes = []
+    r = Recorder(tmp_path / "episodes", REC, typestore=typestore, background_close=True,
+                 on_change=lambda: changes.append(r.status()))
+    r.start()
+    for i in range(100):  # ~1 s of backlog for the slow writer
+        r.on_message(ARM, joint_cdr(typestore, i))
+    t0 = time.monotonic()
+    assert r.stop() is None
+    assert time.monotonic() - t0 < 0.3 and not r.recording
+    assert changes[-1]["episodes_saved"] == 0 and changes[-1]["path"]
+    r.start()  # a new episode may begin while the last one is still being written
+    r.close()
+    assert r.status()["episodes_saved"] == 2
+    metas = [read_metadata(p) for p in sorted((tmp_path / "episodes").iterdir())]
+    assert sorted(m.messages[ARM] for m in metas) == [0, 100]
+    assert all(m.complete for m in metas)

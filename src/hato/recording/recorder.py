@@ -93,6 +93,7 @@ class Recorder:
         clock_ns: Callable[[], int] = time.time_ns,
         typestore: Any = None,
         on_change: Callable[[], None] | None = None,
+        background_close: bool = False,
     ) -> None:
         self.output_dir = Path(output_dir)
         self.topics = list(topics)
@@ -102,6 +103,8 @@ class Recorder:
         self.clock_ns = clock_ns
         self.typestore = typestore
         self.on_change = on_change or (lambda: None)
+        self.background_close = background_close
+        self._closing: list[threading.Thread] = []
         self._lock = threading.RLock()
         self.writer: EpisodeWriter | None = None
         self.episodes_saved = 0
@@ -227,8 +230,14 @@ class Recorder:
         self.on_change()
         return True
 
-    def stop(self, extra: dict[str, Any] | None = None) -> EpisodeMetadata | None:
-        """End and save the episode; ``extra`` may carry ``success`` (the operator's mark)."""
+    def stop(self, extra: dict[str, Any] | None = None, wait: bool | None = None
+             ) -> EpisodeMetadata | None:
+        """End and save the episode; ``extra`` may carry ``success`` (the operator's mark).
+
+        With ``background_close`` (the node) the bag is finished on a thread of its own, so a
+        long drain (a backlog of frames to compress) never stalls the graph; the status says
+        idle at once and counts the episode as saved when its file is complete.
+        """
         with self._lock:
             w, self.writer = self.writer, None
             if w is None:
@@ -247,19 +256,36 @@ class Recorder:
                 updates.setdefault("success_detected", self._success_seen)
                 updates.setdefault("pickup_detected", self._pickup_seen)
             updates["end_time_ns"] = self.clock_ns()
-            meta = w.close(updates)
+            self.last_path = str(w.path)
+        background = self.background_close if wait is None else not wait
+        if background:
+            t = threading.Thread(target=self._finish, args=(w, updates), daemon=False,
+                                 name=f"close-{w.meta.name}")
+            self._closing.append(t)
+            t.start()
+            self.on_change()
+            return None
+        return self._finish(w, updates)
+
+    def _finish(self, w: EpisodeWriter, updates: dict[str, Any]) -> EpisodeMetadata:
+        meta = w.close(updates)
+        with self._lock:
             self.episodes_saved += 1
             self._closed_messages += w.total_messages
             self._closed_drops += w.total_drops
-            self.last_path = str(w.path)
             self.last_error = meta.error
-            if meta.total_drops:
-                log.warning("episode %s: %d messages dropped (%s)", meta.name, meta.total_drops,
-                            {k: v for k, v in meta.drops.items() if v})
-            log.info("saved episode %s (%d messages, complete=%s)", meta.name,
-                     w.total_messages, meta.complete)
+        if meta.total_drops:
+            log.warning("episode %s: %d messages dropped (%s)", meta.name, meta.total_drops,
+                        {k: v for k, v in meta.drops.items() if v})
+        log.info("saved episode %s (%d messages, complete=%s)", meta.name,
+                 w.total_messages, meta.complete)
         self.on_change()
         return meta
+
+    def wait_closed(self) -> None:
+        """Block until every episode being finished in the background is on disk."""
+        while self._closing:
+            self._closing.pop().join()
 
     def discard(self) -> bool:
         with self._lock:
@@ -276,4 +302,5 @@ class Recorder:
     def close(self) -> None:
         """Shutdown: an open episode is saved (ended by shutdown), not lost."""
         if self.writer is not None:
-            self.stop({"ended_by": "shutdown"})
+            self.stop({"ended_by": "shutdown"}, wait=True)
+        self.wait_closed()

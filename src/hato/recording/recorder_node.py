@@ -117,6 +117,7 @@ class RecorderNode(Node):
             clock_ns=lambda: now_ns(self),
             typestore=gmsgs.typestore(),
             on_change=self.publish_status,
+            background_close=True,
         )
         self._bridge = _LogBridge(self)
         core_log = logging.getLogger("hato.recording")
