@@ -30,10 +30,11 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from hato import rig  # noqa: E402
-from hato.robot.model import arm_mjcf_document, arm_model  # noqa: E402
 from hato_teleop.ik import ArmIK  # noqa: E402
 from hato_teleop.mapping import pose_error  # noqa: E402
+
+from hato import rig  # noqa: E402
+from hato.robot.model import arm_mjcf_document, arm_model  # noqa: E402
 
 POS_OK, ROT_OK = 1e-3, 0.01
 

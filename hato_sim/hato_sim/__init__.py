@@ -4,3 +4,9 @@ cameras), the four paper tasks, and the sim bridge node that speaks the drivers'
 ``hato_sim.sim.Sim`` is the simulator without middleware; ``hato_sim.sim_bridge`` wraps it in a
 node; ``hato_sim.scripted`` holds scripted operators for tests and demonstrations.
 """
+
+import os as _os
+
+# Offscreen rendering without a display or a GPU: EGL (Mesa) unless the user chose a backend.
+# MuJoCo reads this when it is first imported, so it is set before any hato_sim module loads it.
+_os.environ.setdefault("MUJOCO_GL", "egl")

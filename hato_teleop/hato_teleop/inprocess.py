@@ -67,7 +67,6 @@ def run_episode(task: str, seed: int, max_time: float = 20.0, quest_hz: float = 
     hand_cmd = {s: np.array(rig.HAND_RESET_NORM, dtype=float) for s in rig.SIDES}
     obs = OperatorObservation(task=task)
     frame = None
-    dt = sim.timestep
     next_q = next_a = next_h = 0.0
     done_at = None
     phase = None
@@ -101,8 +100,6 @@ def run_episode(task: str, seed: int, max_time: float = 20.0, quest_hz: float = 
             done_at = sim.time
         if done_at is not None and sim.time > done_at + 1.5:
             break
-        del dt
-        dt = sim.timestep
     return EpisodeResult(task, seed, bool(sim.success), bool(sim.pickup), sim.time,
                          sum(a.counters.ik_failures for a in arms.values()),
                          sum(a.counters.velocity_limited for a in arms.values()))

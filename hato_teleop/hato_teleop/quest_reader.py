@@ -148,7 +148,10 @@ class QuestReader(Node):
         key = (msg.task, int(msg.seed), int(msg.episode))
         if key != self._episode:
             self._episode = key
-            self.operator.reset(msg.task, int(msg.seed) + self.operator.seed_offset)
+            try:  # a new episode: start the task again (its seed varies the operator too)
+                self.operator.reset(msg.task, int(msg.seed) + self.operator.seed_offset)
+            except ValueError as e:
+                self.get_logger().error(f"scripted operator cannot do this episode: {e}")
 
     def _on_eef(self, side: str, msg) -> None:
         self.obs.eef[side] = convert.pose_to_matrix(msg)

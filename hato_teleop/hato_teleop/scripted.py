@@ -140,6 +140,7 @@ class _ArmState:
         x = (0.18 if side == "left" else -0.18) + rng.uniform(-0.03, 0.03)
         self.ctrl = np.eye(4)
         self.ctrl[:3, 3] = [x, 0.35 + rng.uniform(-0.04, 0.04), -0.3 + rng.uniform(-0.04, 0.04)]
+        self.rest = self.ctrl[:3, 3].copy()
         self.trigger = 0.0
         self.grip = 0.0
         self.stick = np.zeros(2)
@@ -241,10 +242,8 @@ class ScriptedOperator:
         dt = t - t0
         if dt < 0.4:
             k = _min_jerk(dt / 0.4)
-            for s, a in self.arms.items():  # drift the hand 40% of the way back to its rest
-                rest = _ArmState(s, np.random.default_rng([self.seed, 1]), self.scale, self.qrot,
-                                 self.thumb_mapping).ctrl
-                a.ctrl[:3, 3] = start[s][:3, 3] + 0.4 * k * (rest[:3, 3] - start[s][:3, 3])
+            for s, a in self.arms.items():  # bring the hand 40% of the way back to its rest
+                a.ctrl[:3, 3] = start[s][:3, 3] + 0.4 * k * (a.rest - start[s][:3, 3])
             return True
         for a in self.arms.values():
             self._engage(a, obs)
@@ -312,10 +311,12 @@ class ScriptedOperator:
         upper = rig.HAND_UPPER_DEG[4:]
         seen = (deg[4:] - rig.HAND_COMMAND_FLOOR_DEG) / (upper - rig.HAND_COMMAND_FLOOR_DEG)
         err = a.thumb_goal - seen
+        # A person keeps nudging the stick while watching the thumb: the relative mapping
+        # integrates, so the thumb settles where it should (and stays there under load).
         push = np.where(np.abs(err) > 0.04, np.clip(4.0 * err, -1.0, 1.0), 0.0)
-        # Saturated goals (0 or 1): keep pushing, the thumb may be stopped by the object.
-        push = np.where(a.thumb_goal >= 0.999, np.maximum(push, 1.0 * (err > 0.0)), push)
-        push = np.where(a.thumb_goal <= 0.001, np.minimum(push, -1.0 * (err < 0.0)), push)
+        # Goals at the ends of the range: push all the way.
+        push = np.where((a.thumb_goal >= 0.999) & (err > 0), 1.0, push)
+        push = np.where((a.thumb_goal <= 0.001) & (err < 0), -1.0, push)
         a.stick = np.array([push[1], push[0]])
 
     def _hold(self, obs: OperatorObservation) -> None:
@@ -397,8 +398,7 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         Phase("descend", 0.9, {R: ArmAction(pinch(R, right_off, 0.003), correct=False)},
               settle=0.15),
         Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
-        Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False,
-                                         thumb=(thumb[0], thumb[1] + 0.1))}),
+        Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
         Phase("carry", 1.8, {R: ArmAction(carried, correct=False)}, settle=0.3),
         Phase("receive_reach", 1.4, {L: ArmAction(pinch(L, left_off, above), grip=0.0,
                                                   thumb=thumb)}),

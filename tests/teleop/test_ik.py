@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-
-from hato import rig
-from hato.robot.model import arm_model
 from hato_teleop.arm_control import ArmTeleop
 from hato_teleop.ik import ArmIK
 from hato_teleop.mapping import pose_error
+
+from hato import rig
+from hato.robot.model import arm_model
 
 
 @pytest.mark.parametrize("side", rig.SIDES)

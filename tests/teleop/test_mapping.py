@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from hato_teleop.mapping import ClutchMapper, check_rotation, pose_error, rot_z
 
 from hato import rig
-from hato_teleop.mapping import ClutchMapper, check_rotation, pose_error, rot_z
 
 S2 = math.sqrt(0.5)
 # The operator's hand directions in the Quest stream's frame (x left, y down, z back).

@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 import pytest
+from hato_teleop.oculus import AdbSource, LineParser, ParseError, parse_buttons, parse_payload
 
 from hato_teleop import oculus
-from hato_teleop.oculus import AdbSource, LineParser, ParseError, parse_buttons, parse_payload
 
 R_POSE = "0.99 0.0 0.141 0.12 0.0 1.0 0.0 -0.35 -0.141 0.0 0.99 -0.25 0 0 0 1"
 L_POSE = "1 0 0 -0.2 0 1 0 -0.3 0 0 1 -0.28 0 0 0 1"

@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from hato.graph.node import Node
 
 MAX_DOMAIN_ID = 232
+# Ask the kernel for a larger UDP receive buffer (capped by net.core.rmem_max) so a burst of camera
+# frames is not dropped while a subscriber is descheduled.
+RECEIVE_BUFFER = "8MB"
 DISCOVERY_TOPIC = "ros_discovery_info"
 GRAPH_INFO_TOPIC = "hato_graph_info"
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -73,9 +76,13 @@ def discovery_config() -> str | None:
         )
     peer_xml = "".join(f'<Peer Address="{p.strip()}"/>' for p in peers)
     iface = '<Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>' if rng == "LOCALHOST" else ""
+    # On loopback (MTU 64 KiB) large datagrams cut an image into ~15 packets instead of ~700.
+    sizes = ("<MaxMessageSize>65000B</MaxMessageSize><FragmentSize>60000B</FragmentSize>"
+             if rng == "LOCALHOST" and os.environ.get("HATO_DDS_LARGE_DATAGRAMS", "1") == "1" else "")
     return (
         "<CycloneDDS><Domain>"
-        f"<General>{iface}<AllowMulticast>{multicast}</AllowMulticast></General>"
+        f"<General>{iface}<AllowMulticast>{multicast}</AllowMulticast>{sizes}</General>"
+        f"<Internal><SocketReceiveBufferSize min=\"default\" max=\"{RECEIVE_BUFFER}\"/></Internal>"
         "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
         "<MaxAutoParticipantIndex>120</MaxAutoParticipantIndex>"
         f"<Peers>{peer_xml}</Peers></Discovery>"

@@ -1,0 +1,64 @@
+"""The scripted operator: varied, deterministic per seed, and good enough to do the tasks
+through the teleop cores (mapping, IK, hand mapping) on the simulated rig."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hato import rig
+from hato_teleop.inprocess import observe, run_episode
+from hato_teleop.scripted import OperatorObservation, ScriptedOperator
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def sims():
+    from hato_sim.sim import Sim
+
+    out = {t: Sim(t, 0, camera_height=48, camera_width=64)
+           for t in ("slippery_handover", "block_stacking")}
+    yield out
+    for s in out.values():
+        s.close()
+
+
+def stream(sim, task: str, seed: int, n: int = 150) -> np.ndarray:
+    """The first n controller frames the operator produces on a freshly reset sim (no motion:
+    the frames only depend on the operator and the initial state)."""
+    sim.reset(task, seed)
+    op = ScriptedOperator(task, seed)
+    obs = OperatorObservation(task=task)
+    rows = []
+    for k in range(n):
+        observe(sim, obs)
+        obs.t = k / 72.0
+        f = op.step(obs)
+        rows.append(np.concatenate([np.r_[f.controllers[s].pose[:3, 3], f.controllers[s].trigger]
+                                    for s in rig.SIDES]))
+    return np.array(rows)
+
+
+def test_operator_stream_is_seeded_and_varies(sims):
+    sim = sims["block_stacking"]
+    a = stream(sim, "block_stacking", 3)
+    b = stream(sim, "block_stacking", 3)
+    c = stream(sim, "block_stacking", 4)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 0.01  # another seed: another demonstration
+    # It engages with the trigger after a short while, like a person does.
+    trig = a[:, 3]
+    assert trig[0] == 0.0 and trig.max() > 0.5
+
+
+@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking"])
+def test_operator_completes_task_through_the_teleop_cores(sims, task):
+    r = run_episode(task, 0, sim=sims[task], max_time=22.0)
+    assert r.pickup and r.success, r
+    assert r.ik_failures == 0
+
+
+def test_unknown_task_is_a_clear_error():
+    with pytest.raises(ValueError, match="no scripted operator"):
+        ScriptedOperator("juggling", 0)
