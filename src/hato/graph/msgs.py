@@ -305,6 +305,18 @@ def deserialize(data: bytes | memoryview, type_name: str) -> Any:
         raise ValueError(f"cannot decode {len(data)} bytes as {name}: {exc}") from exc
 
 
+def prepare(type_name: str) -> None:
+    """Build a type's class and rosbags' (de)serializers now, not on the first message.
+
+    Generating them takes milliseconds; done inside the first callback it would stall a
+    subscriber long enough to overflow a small KEEP_LAST history at high rates.
+    """
+    if backend.name() == "rclpy":
+        return
+    cls = _message_class(normalize_type_name(type_name))
+    deserialize(serialize(cls(), cls.__msgtype__), cls.__msgtype__)
+
+
 def message_definition(type_name: str) -> str:
     """The ROS 2 message definition text (for bag connections)."""
     text, _fmt = typestore().generate_msgdef(normalize_type_name(type_name), ros_version=2)

@@ -58,6 +58,7 @@ class Publisher:
         self.type_name = msgs.type_name_of(msg_type)
         self.topic_name = topic
         self.qos_profile = qos
+        msgs.prepare(self.type_name)
         ctx = node.context
         self._writer = DataWriter(ctx.participant, ctx.topic("rt" + topic, self.type_name),
                                   qos=dds_qos(qos, self.type_name))
@@ -106,6 +107,7 @@ class Subscription:
         self.raw = raw
         self.callback_group = group
         self.decode_errors = 0
+        msgs.prepare(self.type_name)
         ctx = node.context
         self._reader = DataReader(ctx.participant, ctx.topic("rt" + topic, self.type_name),
                                   qos=dds_qos(qos, self.type_name))
