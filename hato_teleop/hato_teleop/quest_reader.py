@@ -117,6 +117,7 @@ class QuestReader(Node):
         self.obs = OperatorObservation()
         self.period = 1.0 / rate
         self._episode = None
+        self._phase = ""
         q = graph.topic_qos
         self.create_subscription(TFMessage, topics.SIM_OBJECTS, self._on_objects,
                                  q(topics.SIM_OBJECTS))
@@ -168,6 +169,13 @@ class QuestReader(Node):
         if not self.obs.ready():
             return
         frame = self.operator.step(self.obs)
+        if self.operator.phase != self._phase:
+            self._phase = self.operator.phase
+            g = {s: np.round(self.obs.grasp_world(s)[:3, 3], 3).tolist() for s in rig.SIDES}
+            obj = {k: np.round(v[:3, 3], 3).tolist() for k, v in self.obs.objects.items()}
+            self.get_logger().info(f"t={self.obs.t:.2f} phase {self._phase}; hands {g}; "
+                                   f"objects {obj}; thumb "
+                                   f"{np.round(np.rad2deg(self.obs.hand_q['right'][4:]), 1)}")
         frame.stamp_ns = now.nanoseconds
         self.publish_frame(frame)
 

@@ -191,6 +191,12 @@ class ScriptedOperator:
         self.reclutch_phase = int(self.rng.integers(1, 4)) if self.rng.random() < 0.5 else -1
         self.reclutch = None
 
+    @property
+    def phase(self) -> str:
+        if self.plan is None or self.i < 0:
+            return "start"
+        return "done" if self.done else self.plan[self.i].name
+
     # --- the loop ------------------------------------------------------------------------
     def step(self, obs: OperatorObservation) -> QuestFrame:
         if self.t0 is None:

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from hato import rig
 from hato_teleop.inprocess import observe, run_episode
 from hato_teleop.scripted import OperatorObservation, ScriptedOperator
+
+from hato import rig
 
 pytestmark = pytest.mark.slow
 

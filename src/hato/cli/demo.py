@@ -64,7 +64,7 @@ class _Operator:
         return self.sim_ns / 1e9
 
     def wait(self, predicate, timeout: float, what: str) -> None:
-        if not self.ex.spin_until(predicate, timeout):
+        if not self.graph.spin_until(self.ex, predicate, timeout):
             raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
 
     def command(self, text: str) -> None:
@@ -132,7 +132,7 @@ def demo(args: argparse.Namespace) -> int:
             start = op.sim_time
             succeeded_at = None
             while True:
-                op.ex.spin_once(0.05)
+                op.ex.spin_once(timeout_sec=0.05)
                 st = op.status
                 if st.success and succeeded_at is None:
                     succeeded_at = op.sim_time

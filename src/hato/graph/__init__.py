@@ -103,6 +103,19 @@ def topic_qos(topic_name: str) -> Any:
     return qos.profile(topics.spec(topic_name).qos)
 
 
+def spin_until(executor: Any, predicate: Any, timeout_sec: float) -> bool:
+    """Spin ``executor`` until ``predicate()`` holds or the timeout passes (either backend)."""
+    import time
+
+    deadline = time.monotonic() + timeout_sec
+    while not predicate():
+        left = deadline - time.monotonic()
+        if left <= 0 or not ok():
+            return bool(predicate())
+        executor.spin_once(timeout_sec=min(left, 0.05))
+    return True
+
+
 def run_node(node_factory: Any, args: list[str] | None = None, *,
              multithreaded: bool = False) -> int:
     """Run one node as a program: init, spin until Ctrl-C or SIGTERM, clean up.
@@ -161,5 +174,5 @@ __all__ = [
     "DurabilityPolicy", "HistoryPolicy", "Node", "Parameter", "ParameterDescriptor", "QoSProfile",
     "ReliabilityPolicy", "backend", "executors", "init", "ok", "qos", "qos_profile_sensor_data",
     "qos_profile_system_default", "remove_ros_args", "run_node", "shutdown", "spin", "spin_once",
-    "topic_qos", "try_shutdown",
+    "spin_until", "topic_qos", "try_shutdown",
 ]

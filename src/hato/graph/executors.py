@@ -132,6 +132,7 @@ class Executor:
 
     # --- spinning ----------------------------------------------------------------------------
     def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Wait up to ``timeout_sec`` for work, then run every ready callback."""
         self._check_ok()
         self._wait(timeout_sec)
         if not self.context.ok():
@@ -145,13 +146,9 @@ class Executor:
 
     def spin_until(self, predicate, timeout_sec: float) -> bool:
         """Spin until predicate() is true or the timeout passes; returns predicate()."""
-        deadline = time.monotonic() + timeout_sec
-        while not predicate():
-            left = deadline - time.monotonic()
-            if left <= 0 or not self.context.ok():
-                return predicate()
-            self.spin_once(min(left, 0.05))
-        return True
+        from hato.graph import spin_until
+
+        return spin_until(self, predicate, timeout_sec)
 
     def _run(self, work: list) -> None:
         for entity, samples in work:
