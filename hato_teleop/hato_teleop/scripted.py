@@ -305,7 +305,7 @@ class ScriptedOperator:
         if big <= 0.0:
             a.push_stick, a.push_until = np.zeros(2), -math.inf
             return
-        amount = float(self.rng.uniform(0.45, 0.6))  # how far the operator tilts the stick
+        amount = float(self.rng.uniform(0.2, 0.3))  # how far the operator tilts the stick
         duration = big / (amount * THUMB_STICK_RATE)
         per_axis = delta / big * amount  # (flexor, rotator) -> stick (x: rotator, y: flexor)
         a.push_stick = np.array([per_axis[1], per_axis[0]])

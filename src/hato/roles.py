@@ -81,6 +81,9 @@ def _time(o: RoleOptions) -> dict[str, Any]:
 
 
 def teleop_nodes(o: RoleOptions) -> list[NodeSpec]:
+    if o.source == "scripted" and o.driver != "sim":
+        raise ValueError("the scripted operator reads the simulation's object poses: use it with "
+                         "driver 'sim' (on hardware use source 'oculus' or 'replay')")
     nodes = [NodeSpec("quest_reader", "hato_teleop.quest_reader",
                       {"source": o.source, "task": o.task, "seed": o.seed, **_time(o)})]
     for side in SIDES:

@@ -24,7 +24,8 @@ GRACE_SEC = 4.0
 
 def _options(args: argparse.Namespace) -> roles.RoleOptions:
     return roles.RoleOptions(
-        driver=args.driver, task=args.task, seed=args.seed, init=args.init, source=args.source,
+        driver=args.driver, task=args.task, seed=args.seed, init=args.init,
+        source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
         real_time=not args.fast, cameras=not args.no_cameras, record=args.record,
         output_dir=args.output_dir,
     )
@@ -177,8 +178,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sim seed of the first episode")
     p.add_argument("--init", choices=["default", "rare"], default="default",
                    help="sim initialisation")
-    p.add_argument("--source", choices=["oculus", "scripted", "replay"], default="scripted",
-                   help="quest_reader source: the Quest app over adb, the scripted operator, a bag")
+    p.add_argument("--source", choices=["oculus", "scripted", "replay"],
+                   help="quest_reader source: the Quest app over adb, the scripted operator, a bag "
+                        "(default: scripted with --driver sim, oculus with --driver hw)")
     p.add_argument("--record", action="store_true", help="add the recorder (teleop role)")
     p.add_argument("--output-dir", default="data/bags", help="where the recorder writes bags")
     p.add_argument("--fast", action="store_true",

@@ -1,0 +1,59 @@
+"""Roles: what `hato up` starts for each role and driver."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from hato import roles
+
+
+def _modules(role: str, **kw) -> list[str]:
+    return [s.module for s in roles.build(role, roles.RoleOptions(**kw))]
+
+
+def test_driver_swaps_the_rig_and_nothing_else():
+    sim = roles.build("teleop", roles.RoleOptions(driver="sim", source="oculus"))
+    hw = roles.build("teleop", roles.RoleOptions(driver="hw", source="oculus"))
+    rig_modules = {"hato_sim.sim_bridge", "hato_drivers.ur5e_driver",
+                   "hato_drivers.ability_hand_driver", "hato_drivers.realsense_camera"}
+    strip = lambda specs: [(s.name, s.module, s.params) for s in specs if s.module not in rig_modules]  # noqa: E731
+    assert strip(sim) == strip(hw)
+    assert [s.module for s in sim if s.module in rig_modules] == ["hato_sim.sim_bridge"]
+    assert sorted(s.name for s in hw if s.module in rig_modules) == [
+        "head_camera", "left_hand_driver", "left_ur5e_driver", "left_wrist_camera",
+        "right_hand_driver", "right_ur5e_driver", "right_wrist_camera"]
+
+
+def test_record_role_adds_the_recorder_to_teleop():
+    assert _modules("record") == _modules("teleop") + ["hato.recording.recorder_node"]
+    assert _modules("teleop", record=True) == _modules("record")
+
+
+def test_fast_simulation_puts_the_other_nodes_on_sim_time():
+    specs = roles.build("record", roles.RoleOptions(real_time=False))
+    for s in specs:
+        if s.module == "hato_sim.sim_bridge":
+            assert s.params["real_time"] is False and "use_sim_time" not in s.params
+        else:
+            assert s.params.get("use_sim_time") is True, s.name
+
+
+def test_bad_role_options_are_named():
+    with pytest.raises(ValueError, match="unknown role 'dance'"):
+        roles.build("dance", roles.RoleOptions())
+    with pytest.raises(ValueError, match="driver must be one of"):
+        roles.build("teleop", roles.RoleOptions(driver="gazebo"))
+    with pytest.raises(ValueError, match="scripted operator reads the simulation"):
+        roles.build("teleop", roles.RoleOptions(driver="hw", source="scripted"))
+
+
+def test_up_list_prints_runnable_commands():
+    out = subprocess.run([sys.executable, "-m", "hato.cli.main", "up", "teleop", "--driver", "hw",
+                          "--list", "-p", "left_arm_ik_controller:mode:=delta"],
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    quest = next(line for line in out if "quest_reader" in line)
+    assert "-p source:=oculus" in quest  # hardware defaults to the Quest app
+    assert all("-p left_arm_ik_controller:mode:=delta" in line for line in out)
