@@ -184,3 +184,30 @@ def test_multithreaded_executor_runs_callbacks(graph_context):
     assert ex.spin_until(lambda: len(got) == 3, 3.0)
     ex.shutdown()
     assert got == ["0", "1", "2"]
+
+
+def test_multithreaded_executor_does_not_spin_while_a_callback_runs(graph_context):
+    ex = graph.executors.MultiThreadedExecutor(num_threads=2)
+    a, b = graph.Node("slow_pub"), graph.Node("slow_sub")
+    done = []
+
+    def slow(msg):
+        time.sleep(0.3)  # a long callback: its next sample waits in DDS meanwhile
+        done.append(msg.data)
+
+    pub = a.create_publisher(String, "/slow", 10)
+    b.create_subscription(String, "/slow", slow, 10)
+    ex.add_node(b)
+    assert _wait_matched(pub)
+    pub.publish(_string("1"))
+    assert ex.spin_until(lambda: b.subscriptions[0].busy, 3.0)
+    pub.publish(_string("2"))
+    waits = 0
+    cpu0 = time.process_time()
+    while len(done) < 2 and waits < 10_000:
+        ex.spin_once(0.05)
+        waits += 1
+    cpu = time.process_time() - cpu0
+    ex.shutdown()
+    assert done == ["1", "2"]
+    assert waits < 100 and cpu < 0.3  # the waiting thread slept instead of polling

@@ -8,7 +8,6 @@ simulated time fire as /clock messages arrive (each one wakes the wait set).
 from __future__ import annotations
 
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 from cyclonedds.core import WaitSet
@@ -86,9 +85,15 @@ class Executor:
                 self._ws.attach(self._guard)
                 self._attached = set()
             for sub in self._subscriptions():
-                if id(sub.condition) not in self._attached:
+                key = id(sub.condition)
+                # A subscription whose callback is running stays out of the wait set, or its
+                # pending samples would wake the wait at once, again and again.
+                if sub.busy and key in self._attached:
+                    self._ws.detach(sub.condition)
+                    self._attached.discard(key)
+                elif not sub.busy and key not in self._attached:
                     self._ws.attach(sub.condition)
-                    self._attached.add(id(sub.condition))
+                    self._attached.add(key)
             return self._ws
 
     def _detach_missing(self) -> None:
@@ -103,11 +108,12 @@ class Executor:
     def _wait(self, timeout_sec: float | None) -> None:
         ws = self._sync_waitset()
         limit = _MAX_WAIT_NS if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9)
-        for t in self._timers():
+        timers = [t for t in self._timers() if not t.busy]
+        for t in timers:
             due = t.time_until_next_call()
             if due is not None and not t.clock.ros_time_is_active:
                 limit = min(limit, max(0, due))
-        if limit > 0 and not any(t.is_ready() for t in self._timers()):
+        if limit > 0 and not any(t.is_ready() for t in timers):
             ws.wait(limit)
         if self._guard is not None:
             self._guard.set(False)
@@ -192,12 +198,6 @@ class MultiThreadedExecutor(Executor):
         finally:
             entity.busy = False
             self.wake()
-
-    def _wait(self, timeout_sec: float | None) -> None:
-        busy = [e for e in self._subscriptions() + self._timers() if e.busy]
-        if busy and self._subscriptions() and all(s.busy for s in self._subscriptions()):
-            time.sleep(0.0005)  # every reader is being served: nothing else can become ready
-        super()._wait(timeout_sec)
 
     def shutdown(self, timeout_sec: float | None = None) -> bool:
         super().shutdown(timeout_sec)
