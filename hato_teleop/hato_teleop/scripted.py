@@ -20,7 +20,6 @@ import numpy as np
 
 from hato import rig
 from hato.robot import ability_hand
-from hato_teleop.hand_mapping import RELATIVE_GAIN
 from hato_teleop.mapping import (
     DEFAULT_QUEST_ROTATION,
     DEFAULT_TRANSLATION_SCALE,
@@ -28,10 +27,6 @@ from hato_teleop.mapping import (
     rot_z,
 )
 from hato_teleop.oculus import ControllerState, QuestFrame
-
-# How fast a full stick moves the relative thumb reference (per second): the hand controller's
-# default gain (0.1 per tick) at its default rate (30 Hz). An operator learns this feel.
-THUMB_STICK_RATE = RELATIVE_GAIN * 30.0
 
 # The hand sits on the flange like this (hato_sim.scene.HAND_MOUNT_QUAT): rotation about z.
 HAND_MOUNT_YAW = {"left": 0.0, "right": -math.pi / 2.0}
@@ -123,9 +118,9 @@ class ArmAction:
     target: Target | None = None  # grasp-centre pose (world) to move to; None = keep still
     grip: float | None = None  # grip press to reach over the phase (None = keep)
     thumb: tuple[float, float] | None = None  # (flexor, rotator) 0..1 to reach (None = keep)
-    # Open-loop squeeze: move the thumb reference by (flexor, rotator) with a timed stick push,
-    # then leave the stick alone, whatever the thumb reads (None = keep the thumb as it is).
-    squeeze: tuple[float, float] | None = None
+    # Let go of the thumbstick from this phase on: the thumb keeps its reference whatever it
+    # reads (until a later phase sets a new ``thumb`` goal).
+    thumb_off: bool = False
     correct: bool = True  # close the loop on the seen hand position (free-space motion)
 
 
@@ -154,11 +149,9 @@ class _ArmState:
         self.stick = np.zeros(2)
         self.thumb_mapping = thumb_mapping
         self.thumb_goal = np.array([0.5, 0.5])
-        # "track": nudge the stick while watching the thumb (free space); "push": a timed stick
-        # push, then hands off the stick (a held grasp does not wait on what the thumb reads).
-        self.thumb_mode = "track"
-        self.push_stick = np.zeros(2)
-        self.push_until = -math.inf
+        # True: nudge the stick while watching the thumb (free space); False: hands off the
+        # stick (a grasp does not wait on what the thumb reads).
+        self.thumb_tracking = True
         self.grip_from = self.grip_to = 0.0
         self.start: np.ndarray | None = None  # grasp pose (world) at the phase start
         self.goal: np.ndarray | None = None
@@ -263,6 +256,7 @@ class ScriptedOperator:
             k = _min_jerk(dt / 0.4)
             for s, a in self.arms.items():  # bring the hand 40% of the way back to its rest
                 a.ctrl[:3, 3] = start[s][:3, 3] + 0.4 * k * (a.rest - start[s][:3, 3])
+                self._thumb(a, obs)  # the thumb keeps doing what it was doing
             return True
         for a in self.arms.values():
             self._engage(a, obs)
@@ -293,23 +287,9 @@ class ScriptedOperator:
             a.grip_to = a.grip if act is None or act.grip is None else act.grip
             if act is not None and act.thumb is not None:
                 a.thumb_goal = np.array(act.thumb, dtype=float)
-                a.thumb_mode = "track"
-            if act is not None and act.squeeze is not None:
-                self._start_squeeze(a, np.asarray(act.squeeze, dtype=float), obs.t)
-
-    def _start_squeeze(self, a: _ArmState, delta: np.ndarray, now: float) -> None:
-        """Push the stick for as long as it takes the relative mapping to move by ``delta``."""
-        a.thumb_mode = "push"
-        a.thumb_goal = np.clip(a.thumb_goal + delta, 0.0, 1.0)
-        big = float(np.max(np.abs(delta)))
-        if big <= 0.0:
-            a.push_stick, a.push_until = np.zeros(2), -math.inf
-            return
-        amount = float(self.rng.uniform(0.2, 0.3))  # how far the operator tilts the stick
-        duration = big / (amount * THUMB_STICK_RATE)
-        per_axis = delta / big * amount  # (flexor, rotator) -> stick (x: rotator, y: flexor)
-        a.push_stick = np.array([per_axis[1], per_axis[0]])
-        a.push_until = now + duration
+                a.thumb_tracking = True
+            if act is not None and act.thumb_off:
+                a.thumb_tracking = False
 
     def _drive(self, a: _ArmState, act: ArmAction | None, obs: OperatorObservation,
                s: float) -> None:
@@ -343,8 +323,8 @@ class ScriptedOperator:
             goal = a.thumb_goal  # (flexor, rotator) -> stick (x: rotator, y: flexor)
             a.stick = np.clip(np.array([2 * goal[1] - 1, 2 * goal[0] - 1]), -1, 1)
             return
-        if a.thumb_mode == "push":
-            a.stick = a.push_stick.copy() if obs.t < a.push_until else np.zeros(2)
+        if not a.thumb_tracking:
+            a.stick = np.zeros(2)
             return
         deg = np.rad2deg(obs.hand_q[a.side])
         upper = rig.HAND_UPPER_DEG[4:]
@@ -383,36 +363,28 @@ def _pos(t: np.ndarray) -> np.ndarray:
 
 
 def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
-    """EXPERIMENT"""
-    import os
-    from hato_sim.tasks import SlipperyHandover
+    """The right hand takes the object off the box with a wrapping grasp on one half (palm on
+    top, fingers curled over the far side, thumb behind), lifts it between the arms; the left
+    hand takes the free half the same way, the right lets go and moves away.
 
-    V = os.environ.get("HATO_EXP", "pinch")
-    P = {k.split("=")[0]: float(k.split("=")[1]) for k in os.environ.get("HATO_EXP_P", "").split(",") if "=" in k}
-    del SlipperyHandover
+    The thumb is aimed while the hand is in the air, then the operator lets go of the stick:
+    the fingers close the object against a thumb that holds its place. A thumb that keeps
+    chasing what it read a moment ago (the readings lag through the graph) is what lets a
+    slippery object go.
+    """
     down = np.array([0.0, 0.0, -1.0])
     above = 0.08 + rng.uniform(-0.01, 0.02)
-    if V.startswith("wrap"):
-        palm_in = P.get("palm_in", -0.015) + rng.uniform(-0.003, 0.003)
-        dz_r = P.get("dz", 0.007)
-        dz_l = P.get("dz_l", 0.007)
-    else:
-        palm_in = -0.027 + rng.uniform(-0.003, 0.003)
-        dz_r, dz_l = 0.003, -0.002
-    right_off = P.get("off", 0.045) + rng.uniform(-0.005, 0.005)
-    left_off = P.get("off", 0.045) + rng.uniform(-0.005, 0.005)
-    lift_to = np.array([rng.uniform(-0.10, -0.06), -0.47 + rng.uniform(-0.02, 0.02),
-                        0.99 + rng.uniform(-0.02, 0.02)])
-    if V.startswith("wrap"):
-        thumb = (P.get("tf", 0.45) + float(rng.uniform(-0.03, 0.03)),
-                 P.get("tr", 0.27) + float(rng.uniform(-0.03, 0.03)))
-        pre = P.get("pre", 0.3)
-    else:
-        thumb = (float(rng.uniform(0.15, 0.25)), float(rng.uniform(0.45, 0.55)))
-        pre = 0.0
-    sq = None
-    if "ol" in V or V.startswith("wrap"):
-        sq = (P.get("sqf", 0.12), P.get("sqr", 0.0))
+    # The finger roots stop a little short of the object's axis, the palm just above its top.
+    palm_in = -0.015 + rng.uniform(-0.003, 0.003)
+    dz = 0.007
+    # Each hand takes one half, its thumb on the middle side.
+    right_off = 0.045 + rng.uniform(-0.005, 0.005)
+    left_off = 0.045 + rng.uniform(-0.005, 0.005)
+    # Carried high and clear of the box: a held end that sags must not land on it.
+    lift_to = np.array([rng.uniform(-0.08, -0.04), -0.47 + rng.uniform(-0.02, 0.02),
+                        1.03 + rng.uniform(-0.02, 0.02)])
+    thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
+    pre = 0.3  # fingers pre-shaped while reaching
 
     def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:
         ax = _axis_x(o.objects["object"]).copy()
@@ -423,7 +395,7 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         fd = np.cross(ax, [0.0, 0.0, 1.0])  # horizontal, across the object
         return ax, (fd if fd[1] < 0 else -fd)  # fingers away from the robot (-y)
 
-    def pinch(side: str, along: float, dz: float) -> Target:
+    def wrap(side: str, along: float, dz: float) -> Target:
         def f(o: OperatorObservation) -> np.ndarray:
             ax, fd = across(o, side == "left")
             p = _pos(o.objects["object"]) + along * ax + palm_in * fd + [0.0, 0.0, dz]
@@ -442,25 +414,21 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
             return out
         return f
 
-    if V.startswith("wrap"):
-        grip_r = P.get("grip", 0.9) + float(rng.uniform(-0.03, 0.03))
-        grip_l = P.get("grip", 0.9) + float(rng.uniform(-0.03, 0.03))
-    else:
-        grip_r = float(rng.uniform(0.65, 0.8))
-        grip_l = float(rng.uniform(0.75, 0.9))
+    grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
+    grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     R, L = "right", "left"
     return [
-        Phase("reach", 1.4, {R: ArmAction(pinch(R, right_off, above), grip=pre, thumb=thumb)}),
-        Phase("descend", 0.9, {R: ArmAction(pinch(R, right_off, dz_r), correct=False)},
-              settle=0.15),
-        Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r, squeeze=sq)}, settle=0.3),
+        Phase("reach", 1.4, {R: ArmAction(wrap(R, right_off, above), grip=pre, thumb=thumb)}),
+        Phase("descend", 0.9, {R: ArmAction(wrap(R, right_off, dz), correct=False,
+                                            thumb_off=True)}, settle=0.15),
+        Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
         Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
         Phase("carry", 1.8, {R: ArmAction(carried, correct=False)}, settle=0.3),
-        Phase("receive_reach", 1.4, {L: ArmAction(pinch(L, left_off, above), grip=pre,
+        Phase("receive_reach", 1.4, {L: ArmAction(wrap(L, left_off, above), grip=pre,
                                                   thumb=thumb)}),
-        Phase("receive_descend", 0.8, {L: ArmAction(pinch(L, left_off, dz_l), correct=False)},
-              settle=0.15),
-        Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l, squeeze=sq)}, settle=0.3),
+        Phase("receive_descend", 0.8, {L: ArmAction(wrap(L, left_off, dz), correct=False,
+                                                    thumb_off=True)}, settle=0.15),
+        Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l)}, settle=0.3),
         Phase("release", 0.6, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.0))}, settle=0.3),
         # Straight up first: the open fingers and thumb must not drag the object along.
         Phase("retreat", 0.8, {R: ArmAction(moved(R, [0.0, 0.0, 0.07]), correct=False)}),

@@ -19,13 +19,12 @@ from hato import topics
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-def test_scripted_operator_completes_block_stacking_through_the_graph(graph_domain, tmp_path):
+@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking"])
+def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tmp_path, task):
     from hato_teleop.graph_episode import run
 
-    # Seed 0 here; bench/teleop_scripted.py runs 20 seeds per task the same way (the handover
-    # is there too: through the graph it is not yet reliable enough for the suite).
-    ep = run("block_stacking", 0, max_sim_time=22.0, wall_timeout=150.0,
-             log_dir=str(tmp_path))
+    # Seed 0 of each task here; bench/teleop_scripted.py runs 20 seeds per task the same way.
+    ep = run(task, 0, max_sim_time=22.0, wall_timeout=150.0, log_dir=str(tmp_path))
     logs = {p.name: p.read_text()[-800:] for p in tmp_path.iterdir()}
     assert ep.status_messages > 0, logs
     assert ep.pickup, logs

@@ -59,6 +59,36 @@ def test_operator_completes_task_through_the_teleop_cores(sims, task):
     assert r.ik_failures == 0
 
 
+def test_handover_thumb_is_aimed_in_the_air_then_left_alone(sims):
+    """Once the hand goes down on the object the operator lets go of the thumbstick: delayed or
+    disturbed thumb readings cannot make it push the thumb off a slippery object."""
+    sim = sims["slippery_handover"]
+
+    def right_stream(disturb: bool) -> tuple[list[str], np.ndarray]:
+        sim.reset("slippery_handover", 2)
+        op = ScriptedOperator("slippery_handover", 2)
+        obs = OperatorObservation(task="slippery_handover")
+        phases, sticks = [], []
+        for k in range(72 * 6):
+            observe(sim, obs)
+            obs.t = k / 72.0
+            if disturb and op.phase not in ("start", "reach"):
+                obs.hand_q["right"] = obs.hand_q["right"] + np.deg2rad([0, 0, 0, 0, 25, -30])
+            f = op.step(obs)
+            phases.append(op.phase)
+            sticks.append(f.controllers["right"].thumbstick)
+        return phases, np.array(sticks)
+
+    phases, calm = right_stream(False)
+    phases_d, shaken = right_stream(True)
+    assert phases == phases_d
+    reach = [i for i, p in enumerate(phases) if p == "reach"]
+    later = [i for i, p in enumerate(phases) if p in ("descend", "grasp", "lift", "carry")]
+    assert reach and later, sorted(set(phases))
+    assert np.abs(calm[reach]).max() > 0.1  # the thumb is aimed while reaching
+    assert np.all(calm[later] == 0.0) and np.all(shaken[later] == 0.0)
+
+
 def test_unknown_task_is_a_clear_error():
     with pytest.raises(ValueError, match="no scripted operator"):
         ScriptedOperator("juggling", 0)

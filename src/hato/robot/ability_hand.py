@@ -33,9 +33,11 @@ THUMB_RADIUS = 0.0095
 THUMB_LENGTHS = (0.045, 0.040)  # metacarpal (rotator to flexor), phalanx
 HAND_MASS = {"palm": 0.35, "proximal": 0.015, "distal": 0.012, "thumb_base": 0.03,
              "thumb": 0.02}
-# Actuators: position servos with torque limits like the hand's finger motors.
+# Actuators: position servos with torque limits like the hand's finger motors. The thumb servo
+# reaches its stall torque (about 12 N at the tip) within about 11 degrees of error, like the
+# hand's stiff position loop: a softer one lets fingers closing on an object shove the thumb aside.
 FINGER_KP, FINGER_TORQUE = 1.2, 0.8
-THUMB_KP, THUMB_TORQUE = 1.5, 1.0
+THUMB_KP, THUMB_TORQUE = 5.0, 1.0
 FINGER_ARMATURE, FINGER_DAMPING = 0.002, 0.05
 # Touch sites: 3 rows along the finger pad (towards the tip) x 2 columns.
 TOUCH_ROWS = (0.35, 0.62, 0.90)  # fractions of the distal length
