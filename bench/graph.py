@@ -99,7 +99,7 @@ def main() -> None:
     ap.add_argument("--case", choices=list(CASES))
     ap.add_argument("--count", type=int)
     a = ap.parse_args()
-    os.environ.setdefault("ROS_DOMAIN_ID", "201")
+    os.environ.setdefault("ROS_DOMAIN_ID", "98")  # outside the test suite's 120-230
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if a.role == "sub":
         subscriber(a.case, a.count, a.seconds)

@@ -226,7 +226,7 @@ def main() -> int:
     from hato.data.build import BuildConfig, build_dataset
 
     work = Path(tempfile.mkdtemp(prefix="hato-bench-rec-"))
-    os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
+    os.environ.setdefault("ROS_DOMAIN_ID", str(90 + os.getpid() % 5))  # outside the tests' 120-230
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     base = transport_baseline(min(args.duration, 10.0))
     print(json.dumps(base))

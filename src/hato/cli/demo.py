@@ -83,7 +83,8 @@ class _Operator:
 
 
 def _free_domain() -> int:
-    return 150 + os.getpid() % 80
+    """A domain of the demo's own: 100-119 (the test suite takes 120-230)."""
+    return 100 + os.getpid() % 20
 
 
 def demo(args: argparse.Namespace) -> int:
