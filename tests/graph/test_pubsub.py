@@ -211,3 +211,20 @@ def test_multithreaded_executor_does_not_spin_while_a_callback_runs(graph_contex
     ex.shutdown()
     assert done == ["1", "2"]
     assert waits < 100 and cpu < 0.3  # the waiting thread slept instead of polling
+
+
+def test_a_subscription_made_after_one_is_destroyed_still_receives(executor):
+    a, b = graph.Node("re_pub"), graph.Node("re_sub")
+    pub = a.create_publisher(String, "/again", 10)
+    executor.add_node(b)
+    for round_ in range(5):  # new conditions may reuse a destroyed one's id
+        got = []
+        sub = b.create_subscription(String, "/again", lambda m, g=got: g.append(m.data), 10)
+        assert _wait_matched(pub)
+        executor.spin_once(0.01)
+        pub.publish(_string(str(round_)))
+        assert executor.spin_until(lambda g=got: bool(g), 3.0), round_
+        b.destroy_subscription(sub)
+        end = time.monotonic() + 3
+        while pub.get_subscription_count() and time.monotonic() < end:
+            time.sleep(0.01)

@@ -113,6 +113,10 @@ def _node_class(module_name: str):
     return cls
 
 
+def _interrupt(_signum, _frame) -> None:
+    raise KeyboardInterrupt
+
+
 def run_single_process(specs: list[roles.NodeSpec], args: argparse.Namespace) -> int:
     from hato import graph
 
@@ -126,7 +130,7 @@ def run_single_process(specs: list[roles.NodeSpec], args: argparse.Namespace) ->
             ex.add_node(nodes[-1])
         print(f"hato up {args.role}: {len(nodes)} nodes in one process: "
               + ", ".join(s.name for s in specs), flush=True)
-        signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+        signal.signal(signal.SIGTERM, _interrupt)
         deadline = time.monotonic() + args.duration if args.duration else None
         while graph.ok() and (deadline is None or time.monotonic() < deadline):
             ex.spin_once(0.1)
@@ -152,11 +156,7 @@ def up(args: argparse.Namespace) -> int:
     if args.single_process:
         return run_single_process(specs, args)
     sup = Supervisor(specs, args)
-
-    def on_signal(signum, _frame):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         sup.start()
         return sup.watch()

@@ -29,7 +29,7 @@ class Executor:
         self._lock = threading.RLock()
         self._ws: WaitSet | None = None
         self._guard = None
-        self._attached: set[int] = set()
+        self._attached: dict[int, object] = {}  # id -> condition now in the wait set
         self._shutdown = False
 
     # --- nodes -------------------------------------------------------------------------------
@@ -47,7 +47,6 @@ class Executor:
             if node in self._nodes:
                 self._nodes.remove(node)
                 node.executor = None
-                self._detach_missing()
         self.wake()
 
     def get_nodes(self) -> list[Node]:
@@ -83,27 +82,22 @@ class Executor:
                 self._ws = WaitSet(participant)
                 self._guard = self.context.guard_condition()
                 self._ws.attach(self._guard)
-                self._attached = set()
-            for sub in self._subscriptions():
+                self._attached = {}
+            subs = self._subscriptions()
+            live = {id(s.condition) for s in subs}
+            for key in [k for k in self._attached if k not in live]:
+                del self._attached[key]  # destroyed with its subscription (which detached it)
+            for sub in subs:
                 key = id(sub.condition)
                 # A subscription whose callback is running stays out of the wait set, or its
                 # pending samples would wake the wait at once, again and again.
                 if sub.busy and key in self._attached:
                     self._ws.detach(sub.condition)
-                    self._attached.discard(key)
+                    del self._attached[key]
                 elif not sub.busy and key not in self._attached:
                     self._ws.attach(sub.condition)
-                    self._attached.add(key)
+                    self._attached[key] = sub.condition
             return self._ws
-
-    def _detach_missing(self) -> None:
-        if self._ws is None:
-            return
-        live = {id(s.condition): s for s in self._subscriptions()}
-        for key in list(self._attached):
-            if key not in live:
-                self._attached.discard(key)
-        # Conditions of destroyed subscriptions are deleted with them, which detaches them.
 
     def _wait(self, timeout_sec: float | None) -> None:
         ws = self._sync_waitset()
