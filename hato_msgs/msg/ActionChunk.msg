@@ -10,3 +10,5 @@ string[] names
 float32[] data
 # Seconds the model took to compute this chunk.
 float32 inference_time
+# Rows at the start that were fixed to the observation's committed prefix (inpainting).
+uint32 prefix_length

@@ -20,6 +20,16 @@ from hato_teleop.mapping import DEFAULT_TRANSLATION_SCALE, ClutchMapper, check_p
 MODES = ("ik", "delta", "eef")
 
 
+def limit_arm_command(q_new: np.ndarray, q_prev: np.ndarray, q_meas: np.ndarray,
+                      max_velocity: np.ndarray | float, dt: float, lower: np.ndarray,
+                      upper: np.ndarray, max_deviation: float) -> np.ndarray:
+    """The arm guard every joint command passes (teleop and policy alike): joint limits, at most
+    ``max_velocity * dt`` from the previous command, at most ``max_deviation`` from the measured
+    joints (never command further than that from where the arm actually is)."""
+    q = limit_command(q_new, q_prev, max_velocity, dt, lower, upper)
+    return np.minimum(np.maximum(q, q_meas - max_deviation), q_meas + max_deviation)
+
+
 @dataclass
 class ArmStepResult:
     """What one control step decided."""
@@ -155,9 +165,8 @@ class ArmTeleop:
         if not math.isfinite(float(q_new.sum())):
             self._reject("solver produced non-finite joints")
             return self.q_cmd.copy()
-        q = limit_command(q_new, self.q_cmd, self.vmax, self.dt, self.lower, self.upper)
-        # Never command further than max_deviation from where the arm actually is.
-        q = np.minimum(np.maximum(q, q_meas - self.max_deviation), q_meas + self.max_deviation)
+        q = limit_arm_command(q_new, self.q_cmd, q_meas, self.vmax, self.dt, self.lower,
+                              self.upper, self.max_deviation)
         if float(np.abs(q - q_new).max()) > 1e-9:
             self.counters.velocity_limited += 1
         self.q_cmd = q

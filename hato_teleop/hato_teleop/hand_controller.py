@@ -15,7 +15,7 @@ import numpy as np
 from hato import graph, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
-from hato_teleop.hand_mapping import MAPPINGS, HandMapper
+from hato_teleop.hand_mapping import MAPPINGS, HandMapper, step_limited
 from hato_teleop.messages import read_input
 
 JointState = get_message("sensor_msgs/msg/JointState")
@@ -77,7 +77,7 @@ class HandController(Node):
         if self.last_input is not None and self._now() - self.t_input <= self.input_timeout:
             grip, stick = self.last_input
             target = self.mapper.command(grip, stick)
-            self.cmd = self.cmd + np.clip(target - self.cmd, -self.max_step, self.max_step)
+            self.cmd = step_limited(self.cmd, target, self.max_step)
         deg = self.mapper.to_degrees(self.cmd)
         self.pub.publish(convert.joint_state(self.names, np.deg2rad(deg),
                                              stamp=self.get_clock().now().to_msg()))

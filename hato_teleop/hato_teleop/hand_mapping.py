@@ -28,6 +28,14 @@ def upper_deg(grip_range: float = DEFAULT_GRIP_RANGE) -> np.ndarray:
     return np.array([grip_range] * 4 + [rig.HAND_UPPER_DEG[4], rig.HAND_UPPER_DEG[5]])
 
 
+def step_limited(previous: np.ndarray, target: np.ndarray, max_step: float) -> np.ndarray:
+    """A normalised hand command moved from ``previous`` toward ``target`` by at most
+    ``max_step`` per joint (the authors' +-0.1 per tick guard), kept in 0..1."""
+    prev = np.asarray(previous, dtype=float)
+    return np.clip(prev + np.clip(np.asarray(target, dtype=float) - prev, -max_step, max_step),
+                   0.0, 1.0)
+
+
 class HandMapper:
     """Stateful (relative mode integrates) mapping for one hand."""
 

@@ -91,6 +91,8 @@ RECORDER_STATUS = "/recorder/status"
 POLICY_OBSERVATION = "/policy/observation"
 POLICY_ACTION_CHUNK = "/policy/action_chunk"
 POLICY_ACTION = "/policy/action"
+POLICY_SERVER_STATUS = "/policy/server_status"
+POLICY_STATUS = "/policy/status"
 
 
 def _build() -> tuple[TopicSpec, ...]:
@@ -140,6 +142,10 @@ def _build() -> tuple[TopicSpec, ...]:
                   "action sequences returned by the inference server"))
     add(TopicSpec(POLICY_ACTION, "std_msgs/msg/Float64MultiArray", "state", "policy", True,
                   "the 24-D action executed at each control step (hato.rig.ACTION_LAYOUT)"))
+    add(TopicSpec(POLICY_SERVER_STATUS, "diagnostic_msgs/msg/DiagnosticStatus", "latched",
+                  "policy", False, "inference server: checkpoint, observation spec, rate, latency"))
+    add(TopicSpec(POLICY_STATUS, "diagnostic_msgs/msg/DiagnosticStatus", "latched", "policy",
+                  True, "policy node: holding or executing, aggregation, refused chunks"))
     return tuple(rows)
 
 
