@@ -81,6 +81,11 @@ class RigReadings:
         item = self._latest.get(key)
         return None if item is None else item[1]
 
+    def age(self, key: str, now: float) -> float:
+        """Seconds since ``key`` last arrived (inf when it never did)."""
+        item = self._latest.get(key)
+        return math.inf if item is None else now - item[0]
+
     def clear(self) -> None:
         self._latest.clear()
 

@@ -41,9 +41,10 @@ class Limits:
             raise ValueError(f"hand_tolerance must be in [0, 0.5), got {self.hand_tolerance}")
 
 
-def check_chunk(actions: np.ndarray, limits: Limits = Limits()) -> np.ndarray:
+def check_chunk(actions: np.ndarray, limits: Limits | None = None) -> np.ndarray:
     """The chunk as float64 (horizon, 24) with hand values clipped to 0..1, or ValueError saying
     what is wrong with it."""
+    limits = limits or Limits()
     a = np.asarray(actions, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != rig.ACTION_DIM or a.shape[0] < 1:
         raise ValueError(f"chunk has shape {a.shape}, expected (horizon, {rig.ACTION_DIM})")

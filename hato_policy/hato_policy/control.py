@@ -1,0 +1,158 @@
+"""The policy node's core, without ROS: chunks in, one checked command per control step out.
+
+Per control step: with no measurement of the rig there is no command at all; before the first
+chunk of an episode, and while the server is stale (no chunk for ``server_timeout`` seconds), the
+rig holds the position measured when the hold began; otherwise the temporal ensemble's action
+(:mod:`hato_policy.ensemble`) goes through the output guards (:mod:`hato_policy.safety`). Chunks
+that fail the checks are refused and counted, and never reach the ensemble.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hato import rig
+from hato_policy.ensemble import TemporalEnsemble
+from hato_policy.observation import inpaint_prefix_length
+from hato_policy.safety import ActionGuard, Limits, check_chunk
+
+# Why a step commands what it commands.
+EXECUTING, REPEATING = "executing", "repeating"
+WAITING, STALE, NO_STATE = "holding: no chunk yet", "holding: server stale", "no rig state"
+
+
+@dataclass
+class Tick:
+    step: int
+    command: np.ndarray | None  # (24,) checked command, None: send nothing
+    state: str
+    predictions: int = 0
+
+
+@dataclass
+class ControlCounters:
+    chunks: int = 0
+    refused: int = 0
+    ignored: int = 0  # from a previous episode, or too late to be used
+    holds: int = 0  # steps spent holding
+    last_refusal: str = ""
+
+
+class PolicyController:
+    """Call :meth:`on_chunk` for every chunk and :meth:`tick` once per control period."""
+
+    def __init__(self, aggregate: str = "mean", horizon: int = 16,
+                 rate_hz: float = rig.CONTROL_RATE_HZ, limits: Limits | None = None,
+                 server_timeout: float = 1.0, exp_k: float = 0.01,
+                 open_loop_steps: int | None = None, inpaint_extra: int = 1):
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"control rate must be positive, got {rate_hz}")
+        if not (math.isfinite(server_timeout) and server_timeout > 0):
+            raise ValueError(f"server_timeout must be positive, got {server_timeout}")
+        self.aggregate = aggregate
+        self.rate_hz = float(rate_hz)
+        self.period = 1.0 / self.rate_hz
+        self.limits = limits = limits or Limits()
+        self.server_timeout = float(server_timeout)
+        self.inpaint_extra = int(inpaint_extra)
+        self.ensemble = TemporalEnsemble(aggregate, horizon, rig.ACTION_DIM, exp_k,
+                                         open_loop_steps)
+        self.guard = ActionGuard(limits, self.period)
+        self.counters = ControlCounters()
+        self.step = -1
+        self.episode_start = 0
+        self.last_chunk_time = -math.inf
+        self._hold: np.ndarray | None = None  # the command held since the hold began
+        self._sent: dict[int, float] = {}  # step -> when its observation was sent
+        self._round_trips: deque[float] = deque(maxlen=10)
+
+    @property
+    def horizon(self) -> int:
+        return self.ensemble.horizon
+
+    def set_horizon(self, horizon: int) -> None:
+        """The server's checkpoint has another horizon: start over with it."""
+        if horizon != self.horizon:
+            e = self.ensemble
+            self.ensemble = TemporalEnsemble(self.aggregate, horizon, rig.ACTION_DIM, e.exp_k,
+                                             min(e.open_loop_steps, horizon))
+
+    def new_episode(self) -> None:
+        """A reset of the rig: forget every chunk; hold until one from this episode arrives."""
+        self.ensemble.reset()
+        self.episode_start = self.step + 1
+        self.last_chunk_time = -math.inf
+        self._hold = None
+        self._sent.clear()
+
+    def observation_sent(self, step: int, now: float) -> None:
+        self._sent[step] = now
+        for s in [s for s in self._sent if s < step - 4 * self.horizon]:
+            del self._sent[s]
+
+    def on_chunk(self, start: int, actions: np.ndarray, now: float) -> bool:
+        """Take a chunk predicted from the observation of step ``start``. False when refused
+        (bad values: counted in ``refused``) or unusable (``ignored``)."""
+        self.counters.chunks += 1
+        try:
+            a = check_chunk(actions, self.limits)
+            if a.shape[0] > self.horizon:
+                raise ValueError(f"chunk has {a.shape[0]} rows, horizon is {self.horizon}")
+        except ValueError as e:
+            self.counters.refused += 1
+            self.counters.last_refusal = f"chunk from step {start} refused: {e}"
+            return False
+        if start < self.episode_start or not self.ensemble.add(start, a):
+            self.counters.ignored += 1
+            return False
+        self.last_chunk_time = now
+        sent = self._sent.get(start)
+        if sent is not None:
+            self._round_trips.append(now - sent)
+        return True
+
+    @property
+    def latency_s(self) -> float:
+        """Median observation -> chunk round trip of the last chunks (nan before any)."""
+        return float(np.median(self._round_trips)) if self._round_trips else float("nan")
+
+    def prefix(self, step: int) -> np.ndarray | None:
+        """inpaint: the committed actions the next chunk must start with (None otherwise)."""
+        if self.aggregate != "inpaint":
+            return None
+        lat = self.latency_s
+        d = inpaint_prefix_length(0.0 if math.isnan(lat) else lat, self.rate_hz, self.horizon,
+                                  self.inpaint_extra)
+        p = self.ensemble.committed(step, d)
+        return p if len(p) else None
+
+    def tick(self, now: float, measured: np.ndarray | None) -> Tick:
+        """The next control step's command. ``measured``: the rig's joints in the action's
+        layout (arms rad, hands 0..1), None when they are missing or stale."""
+        self.step += 1
+        step = self.step
+        if measured is None:
+            self._hold = None
+            return Tick(step, None, NO_STATE)
+        if not self.ensemble.chunks and self.ensemble.last_action is None:
+            return self._holding(step, measured, WAITING)
+        if now - self.last_chunk_time > self.server_timeout:
+            return self._holding(step, measured, STALE)
+        r = self.ensemble.action(step)
+        if r.action is None:
+            return self._holding(step, measured, WAITING)
+        self._hold = None
+        cmd = self.guard.limit(r.action, measured)
+        return Tick(step, cmd, EXECUTING if r.source == "chunk" else REPEATING, r.predictions)
+
+    def _holding(self, step: int, measured: np.ndarray, state: str) -> Tick:
+        self.counters.holds += 1
+        if self._hold is None:
+            self._hold = self.guard.hold(measured)
+        else:
+            self.guard.hold(self._hold)
+        return Tick(step, self._hold.copy(), state)

@@ -1,0 +1,287 @@
+"""policy_node: the robot side of a deployed policy.
+
+    python -m hato_policy.policy_node --ros-args -p aggregate:=mean            # asynchronous
+    python -m hato_policy.policy_node --ros-args -p mode:=sync -p checkpoint:=DIR  # debugging
+
+At ``rate_hz`` (10, the paper's) it takes the newest rig readings (the recorder's topics), picks
+the step's action from the chunks received (:class:`hato_policy.control.PolicyController`:
+temporal ensemble, hold before the first chunk and on a stale server, output guards), publishes
+it on /policy/action, and then publishes the step's observation (images resized to the
+checkpoint's size; with ``aggregate:=inpaint`` also the actions already committed for the steps
+the server's inference will take). Joint targets go to the arms and hands at ``command_rate_hz``,
+interpolated between successive steps, so the drivers' and the sim's watchdogs always see a live
+stream. In ``mode:=sync`` the model runs here, once per step, and no server is needed.
+The observation spec comes from the server's latched status (async) or the checkpoint (sync).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hato import graph, rig, topics
+from hato.graph import Node, ParameterDescriptor, convert
+from hato.graph.msgs import get_message
+from hato_policy import observation as ob
+from hato_policy.control import EXECUTING, REPEATING, PolicyController
+from hato_policy.ensemble import MODES
+from hato_policy.inference_server import status_msg, status_values
+from hato_policy.safety import Limits
+from hato_policy.serving import load_runner
+
+JointState = get_message("sensor_msgs/msg/JointState")
+PoseStamped = get_message("geometry_msgs/msg/PoseStamped")
+TouchArray = get_message("hato_msgs/msg/TouchArray")
+Image = get_message("sensor_msgs/msg/Image")
+ActionChunk = get_message("hato_msgs/msg/ActionChunk")
+Float64MultiArray = get_message("std_msgs/msg/Float64MultiArray")
+DiagnosticStatus = get_message("diagnostic_msgs/msg/DiagnosticStatus")
+TaskStatus = get_message("hato_msgs/msg/TaskStatus")
+SLICES = rig.action_slices()
+
+
+class PolicyNode(Node):
+    def __init__(self, runner: Any = None, **kwargs: Any) -> None:
+        super().__init__("policy_node", **kwargs)
+        p = self._param
+        self.mode = p("mode", "async", "async: a separate inference server | sync: the model "
+                      "runs in this node, once per step (debugging)")
+        aggregate = p("aggregate", "mean", f"temporal ensemble: one of {list(MODES)}")
+        checkpoint = p("checkpoint", "", "checkpoint directory (sync mode)")
+        device = p("device", "auto", "torch device in sync mode")
+        self.rate_hz = float(p("rate_hz", rig.CONTROL_RATE_HZ, "control rate (Hz)"))
+        command_hz = float(p("command_rate_hz", 50.0, "joint target rate to the rig (Hz)"))
+        server_timeout = float(p("server_timeout", 1.0, "no chunk for this long (s): the "
+                                 "server is stale and the rig holds"))
+        self.max_obs_age = float(p("max_obs_age", ob.DEFAULT_MAX_AGE_S, "readings older than "
+                                   "this (s) do not make an observation"))
+        self.state_timeout = float(p("state_timeout", 0.5, "no joint state for this long (s):"
+                                     " stop commanding"))
+        exp_k = float(p("exp_k", 0.01, "exp aggregation: weight exp(-k * i), i = 0 oldest"))
+        open_loop = int(p("open_loop_steps", 8, "open_loop: steps executed per chunk"))
+        extra = int(p("inpaint_extra_steps", 1, "inpaint: prefix = latency in steps + this"))
+        limits = Limits(float(p("max_joint_velocity", 1.5, "arm command speed limit (rad/s)")),
+                        float(p("max_deviation", 0.5, "largest arm command distance from the "
+                                "measured joints (rad)")),
+                        float(p("hand_max_rate", 3.0, "hand command speed limit (0..1 per s)")))
+        if self.mode not in ("async", "sync"):
+            raise ValueError(f"parameter mode must be async or sync, got {self.mode!r}")
+        if aggregate not in MODES:
+            raise ValueError(f"parameter aggregate must be one of {MODES}, got {aggregate!r}")
+        for name, v in (("rate_hz", self.rate_hz), ("command_rate_hz", command_hz)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"parameter {name} must be positive, got {v}")
+        self.runner = runner
+        if self.mode == "sync" and self.runner is None:
+            self.runner = load_runner(checkpoint, device)
+        self.spec: ob.ObservationSpec | None = None
+        horizon = 16
+        if self.runner is not None:
+            self.spec, horizon = ob.ObservationSpec.of(self.runner), int(self.runner.horizon)
+        self.core = PolicyController(aggregate, horizon, self.rate_hz, limits, server_timeout,
+                                     exp_k, min(open_loop, horizon), extra)
+        self.readings = ob.RigReadings()
+        self._images: dict[str, tuple[float, Any]] = {}  # raw image messages, decoded on use
+        self.episode: int | None = None
+        self.state = "starting"
+        self._warned = ""
+        self._cmd_prev: np.ndarray | None = None
+        self._cmd: np.ndarray | None = None
+        self._t_cmd = 0.0
+
+        qos = graph.topic_qos
+        self.pub_obs = self.create_publisher(get_message("hato_msgs/msg/PolicyObservation"),
+                                             topics.POLICY_OBSERVATION,
+                                             qos(topics.POLICY_OBSERVATION))
+        self.pub_action = self.create_publisher(Float64MultiArray, topics.POLICY_ACTION,
+                                                qos(topics.POLICY_ACTION))
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.POLICY_STATUS,
+                                                qos(topics.POLICY_STATUS))
+        self.pub_arm, self.pub_hand = {}, {}
+        for s in rig.SIDES:
+            t = topics.arm_joint_command(s)
+            self.pub_arm[s] = self.create_publisher(JointState, t, qos(t))
+            t = topics.hand_joint_command(s)
+            self.pub_hand[s] = self.create_publisher(JointState, t, qos(t))
+            self._sub(JointState, topics.arm_joint_states(s), f"{s}_arm_joints",
+                      lambda m, s=s: ob.arm_joints_piece(m, s))
+            self._sub(JointState, topics.hand_joint_states(s), f"{s}_hand_joints",
+                      lambda m, s=s: ob.hand_joints_piece(m, s))
+            self._sub(PoseStamped, topics.arm_eef_pose(s), f"{s}_eef_pose", ob.eef_pose_piece)
+            self._sub(TouchArray, topics.hand_touch(s), f"{s}_touch", ob.touch_piece)
+        for c in rig.CAMERAS:
+            for kind, topic in (("rgb", topics.camera_color(c)), ("depth",
+                                                                  topics.camera_depth(c))):
+                self.create_subscription(
+                    Image, topic, lambda m, k=f"{kind}_{c}": self._images.__setitem__(
+                        k, (self._now(), m)), qos(topic))
+        self.create_subscription(ActionChunk, topics.POLICY_ACTION_CHUNK, self.on_chunk,
+                                 qos(topics.POLICY_ACTION_CHUNK))
+        self.create_subscription(DiagnosticStatus, topics.POLICY_SERVER_STATUS,
+                                 self.on_server_status, qos(topics.POLICY_SERVER_STATUS))
+        self.create_subscription(TaskStatus, topics.SIM_TASK_STATUS, self.on_task_status,
+                                 qos(topics.SIM_TASK_STATUS))
+        self.create_timer(1.0 / self.rate_hz, self.control)
+        self.create_timer(1.0 / command_hz, self.send_command)
+        self.create_timer(1.0, self.publish_status)
+        self.get_logger().info(f"{self.mode} policy, {aggregate} aggregation, "
+                               f"{self.rate_hz:g} Hz control, {command_hz:g} Hz commands")
+
+    # --- plumbing -------------------------------------------------------------------------
+    def _param(self, name: str, default: Any, text: str) -> Any:
+        return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _say(self, text: str, warn: bool = True) -> None:
+        if text != self._warned:
+            (self.get_logger().warn if warn else self.get_logger().info)(text)
+            self._warned = text
+
+    def _sub(self, typ: Any, topic: str, key: str, convert_fn: Any) -> None:
+        def cb(msg: Any) -> None:
+            try:
+                self.readings.set(key, convert_fn(msg), self._now())
+            except (KeyError, ValueError) as e:
+                self._say(f"{topic} rejected: {e}")
+
+        self.create_subscription(typ, topic, cb, graph.topic_qos(topic))
+
+    # --- inputs ---------------------------------------------------------------------------
+    def on_server_status(self, msg: Any) -> None:
+        if self.mode != "async":
+            return
+        v = status_values(msg)
+        try:
+            h, w = (int(x) for x in v["image_size"].split("x"))
+            spec = ob.ObservationSpec(tuple(filter(None, v["obs_fields"].split(","))), (h, w))
+            horizon = int(v["horizon"])
+        except (KeyError, ValueError) as e:
+            self._say(f"server status unreadable: {e}")
+            return
+        if spec != self.spec:
+            self.spec = spec
+            self.core.set_horizon(horizon)
+            self.get_logger().info(f"server {v.get('checkpoint', '?')} on "
+                                   f"{v.get('device', '?')}: fields {list(spec.fields)}, images "
+                                   f"{spec.image_size}, horizon {horizon}")
+
+    def on_chunk(self, msg: Any) -> None:
+        if self.mode != "async":
+            return
+        data = np.asarray(msg.data, dtype=np.float64)
+        n, d = int(msg.horizon), int(msg.action_dim)
+        if data.size != n * d or d != rig.ACTION_DIM:
+            self.core.counters.chunks += 1
+            self.core.counters.refused += 1
+            self.core.counters.last_refusal = (f"chunk with {data.size} values for {n} x {d}")
+            self._say(self.core.counters.last_refusal)
+            return
+        if not self.core.on_chunk(int(msg.start_step), data.reshape(n, d), self._now()):
+            if self.core.counters.last_refusal:
+                self._say(self.core.counters.last_refusal)
+
+    def on_task_status(self, msg: Any) -> None:
+        ep = int(msg.episode)
+        if self.episode is not None and ep != self.episode:
+            self.core.new_episode()
+            self._cmd_prev = self._cmd = None
+            self.get_logger().info(f"new episode {ep} ({msg.task}, seed {msg.seed}): holding "
+                                   "until a chunk of it arrives")
+        self.episode = ep
+
+    def _measured(self, now: float) -> np.ndarray | None:
+        for s in rig.SIDES:
+            for k in (f"{s}_arm_joints", f"{s}_hand_joints"):
+                if self.readings.age(k, now) > self.state_timeout:
+                    return None
+        return self.readings.measured_action()
+
+    def _observation(self, now: float) -> dict[str, np.ndarray] | None:
+        assert self.spec is not None
+        for f in self.spec.fields:
+            if f in self._images and f not in ob.STATE_FIELDS:
+                t, msg = self._images[f]
+                try:
+                    self.readings.set(f, convert.image_to_numpy(msg), t)
+                except ValueError as e:
+                    self._say(f"{f} image rejected: {e}")
+        try:
+            return self.readings.assemble(self.spec, now, self.max_obs_age)
+        except ob.MissingObservation as e:
+            self._say(str(e))
+            return None
+
+    # --- the control step -----------------------------------------------------------------
+    def control(self) -> None:
+        now = self._now()
+        obs = self._observation(now) if self.spec is not None else None
+        if self.mode == "sync" and obs is not None:
+            self._predict_here(obs, now)
+        tick = self.core.tick(now, self._measured(now))
+        if tick.state != self.state:
+            self.state = tick.state
+            self._say(f"{tick.state} (step {tick.step})",
+                      warn=tick.state not in (EXECUTING, REPEATING))
+            self.publish_status()
+        if tick.command is not None:
+            self._cmd_prev = self._cmd if self._cmd is not None else tick.command
+            self._cmd, self._t_cmd = tick.command, now
+            out = Float64MultiArray()
+            out.data = np.asarray(tick.command, dtype=np.float64)
+            self.pub_action.publish(out)
+            self.send_command()
+        if self.mode == "async" and obs is not None:
+            msg = ob.encode(self.core.step, obs, self.spec, self.core.prefix(self.core.step),
+                            self.get_clock().now().to_msg())
+            self.pub_obs.publish(msg)
+            self.core.observation_sent(self.core.step, now)
+        elif self.spec is None and self.mode == "async":
+            self._say("no inference server status yet: waiting for the server")
+
+    def _predict_here(self, obs: dict[str, np.ndarray], now: float) -> None:
+        step = self.core.step + 1  # the step about to be executed
+        self.core.observation_sent(step, now)
+        prefix = self.core.prefix(step)
+        try:
+            chunk = self.runner.predict(obs, prefix=prefix)
+        except ValueError as e:
+            self._say(f"prediction failed: {e}")
+            return
+        self.core.on_chunk(step, np.asarray(chunk), self._now())
+
+    def send_command(self) -> None:
+        """The current step's target, interpolated from the previous step's over one period."""
+        if self._cmd is None or self._cmd_prev is None:
+            return
+        now = self._now()
+        alpha = min(max((now - self._t_cmd) * self.rate_hz, 0.0), 1.0)
+        q = self._cmd_prev + alpha * (self._cmd - self._cmd_prev)
+        stamp = self.get_clock().now().to_msg()
+        for s in rig.SIDES:
+            self.pub_arm[s].publish(convert.joint_state(rig.arm_joint_names(s),
+                                                        q[SLICES[f"{s}_arm"]], stamp=stamp))
+            deg = rig.hand_norm_to_deg(q[SLICES[f"{s}_hand"]])
+            self.pub_hand[s].publish(convert.joint_state(rig.hand_joint_names(s),
+                                                         np.deg2rad(deg), stamp=stamp))
+
+    def publish_status(self) -> None:
+        c = self.core.counters
+        values = {"mode": self.mode, "aggregate": self.core.aggregate, "state": self.state,
+                  "step": self.core.step, "chunks": c.chunks, "refused": c.refused,
+                  "ignored": c.ignored, "hold_steps": c.holds,
+                  "limited": self.core.guard.limited, "latency_s": self.core.latency_s,
+                  "last_refusal": c.last_refusal}
+        level = 0 if self.state in (EXECUTING, REPEATING) else 1
+        self.pub_status.publish(status_msg("policy_node", level, self.state, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    return graph.run_node(PolicyNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
