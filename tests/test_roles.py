@@ -57,3 +57,32 @@ def test_up_list_prints_runnable_commands():
     quest = next(line for line in out if "quest_reader" in line)
     assert "-p source:=oculus" in quest  # hardware defaults to the Quest app
     assert all("-p left_arm_ik_controller:mode:=delta" in line for line in out)
+
+
+def test_deploy_role_runs_server_and_policy_node_beside_the_rig():
+    o = dict(checkpoint="ckpt", aggregate="inpaint")
+    assert _modules("deploy", **o) == ["hato_sim.sim_bridge", "hato_policy.inference_server",
+                                       "hato_policy.policy_node"]
+    assert _modules("deploy", server="remote", **o)[-1] == "hato_policy.policy_node"
+    assert "hato_policy.inference_server" not in _modules("deploy", server="remote", **o)
+    hw = _modules("deploy", driver="hw", **o)
+    assert "hato_sim.sim_bridge" not in hw and "hato_drivers.ur5e_driver" in hw
+    specs = roles.build("deploy", roles.RoleOptions(server="none", **o))
+    node = specs[-1]
+    assert node.params["mode"] == "sync" and node.params["checkpoint"] == "ckpt"
+    assert node.params["aggregate"] == "inpaint"
+    assert _modules("inference-server", checkpoint="ckpt") == ["hato_policy.inference_server"]
+    assert _modules("deploy", record=True, **o)[-1] == "hato.recording.recorder_node"
+
+
+def test_deploy_roles_need_a_checkpoint():
+    with pytest.raises(ValueError, match="needs a checkpoint"):
+        roles.build("deploy", roles.RoleOptions())
+    with pytest.raises(ValueError, match="needs a checkpoint"):
+        roles.build("inference-server", roles.RoleOptions())
+    with pytest.raises(ValueError, match="server must be one of"):
+        roles.build("deploy", roles.RoleOptions(checkpoint="c", server="cloud"))
+    out = subprocess.run([sys.executable, "-m", "hato.cli.main", "up", "inference-server",
+                          "--checkpoint", "runs/x", "--list"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "hato_policy.inference_server" in out and "checkpoint:=runs/x" in out

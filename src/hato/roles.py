@@ -51,10 +51,13 @@ class RoleOptions:
     record: bool = False
     output_dir: str = "data/bags"
     checkpoint: str = ""
-    server: str = "local"
+    server: str = "local"  # local | remote | none (the model in the policy node, synchronous)
+    aggregate: str = "mean"
+    device: str = "auto"
 
 
 DRIVERS = ("sim", "hw")
+SERVERS = ("local", "remote", "none")
 
 
 def rig_nodes(o: RoleOptions) -> list[NodeSpec]:
@@ -99,6 +102,28 @@ def recorder_nodes(o: RoleOptions) -> list[NodeSpec]:
                      {"output_dir": o.output_dir, **_time(o)})]
 
 
+def _need_checkpoint(o: RoleOptions, role: str) -> None:
+    if not o.checkpoint:
+        raise ValueError(f"the {role} role needs a checkpoint (--checkpoint DIR)")
+
+
+def server_nodes(o: RoleOptions) -> list[NodeSpec]:
+    _need_checkpoint(o, "inference-server")
+    return [NodeSpec("inference_server", "hato_policy.inference_server",
+                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o)})]
+
+
+def policy_nodes(o: RoleOptions) -> list[NodeSpec]:
+    """The robot side of a deployed policy; with server 'none' the model runs in it."""
+    if o.server not in SERVERS:
+        raise ValueError(f"server must be one of {SERVERS}, got {o.server!r}")
+    params: dict[str, Any] = {"aggregate": o.aggregate, **_time(o)}
+    if o.server == "none":
+        _need_checkpoint(o, "deploy")
+        params.update(mode="sync", checkpoint=o.checkpoint, device=o.device)
+    return [NodeSpec("policy_node", "hato_policy.policy_node", params)]
+
+
 def _sim(o: RoleOptions) -> list[NodeSpec]:
     if o.driver != "sim":
         raise ValueError("the sim role runs the simulation; use driver 'sim'")
@@ -113,10 +138,24 @@ def _record(o: RoleOptions) -> list[NodeSpec]:
     return rig_nodes(o) + teleop_nodes(o) + recorder_nodes(o)
 
 
+def _deploy(o: RoleOptions) -> list[NodeSpec]:
+    if o.server != "remote":
+        _need_checkpoint(o, "deploy")
+    server = server_nodes(o) if o.server == "local" else []
+    return (rig_nodes(o) + server + policy_nodes(o)
+            + (recorder_nodes(o) if o.record else []))
+
+
+def _inference_server(o: RoleOptions) -> list[NodeSpec]:
+    return server_nodes(o)
+
+
 ROLES = {
     "sim": (_sim, "the MuJoCo twin of the rig alone (sim bridge)"),
     "teleop": (_teleop, "rig + Quest reader + IK arm controllers + hand controllers"),
     "record": (_record, "teleop + the recorder (one rosbag2 per episode)"),
+    "deploy": (_deploy, "rig + inference server (unless --server remote) + policy node"),
+    "inference-server": (_inference_server, "the inference server alone (GPU when present)"),
 }
 
 

@@ -27,7 +27,8 @@ def _options(args: argparse.Namespace) -> roles.RoleOptions:
         driver=args.driver, task=args.task, seed=args.seed, init=args.init,
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
         real_time=not args.fast, cameras=not args.no_cameras, record=args.record,
-        output_dir=args.output_dir,
+        output_dir=args.output_dir, checkpoint=args.checkpoint or "", server=args.server,
+        aggregate=args.aggregate, device=args.device,
     )
 
 
@@ -165,7 +166,7 @@ def up(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    lines = "\n".join(f"  {name:<8} {doc}" for name, (_f, doc) in roles.ROLES.items())
+    lines = "\n".join(f"  {name:<16} {doc}" for name, (_f, doc) in roles.ROLES.items())
     p = sub.add_parser(
         "up", help="start the node set of a role (sim, teleop, record, ...)",
         description=f"Start and supervise the nodes of a role.\n\nroles:\n{lines}",
@@ -183,6 +184,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: scripted with --driver sim, oculus with --driver hw)")
     p.add_argument("--record", action="store_true", help="add the recorder (teleop role)")
     p.add_argument("--output-dir", default="data/bags", help="where the recorder writes bags")
+    p.add_argument("--checkpoint", help="policy checkpoint directory (deploy, inference-server)")
+    p.add_argument("--server", choices=roles.SERVERS, default="local",
+                   help="deploy: start the inference server here (local), use one elsewhere on "
+                        "the ROS domain (remote), or run the model in the policy node, "
+                        "synchronously (none, for debugging)")
+    p.add_argument("--aggregate", default="mean",
+                   help="deploy: how the policy node combines action chunks: mean, exp, latest, "
+                        "open_loop or inpaint")
+    p.add_argument("--device", default="auto",
+                   help="torch device of the model: auto (cuda when present), cpu, cuda")
     p.add_argument("--fast", action="store_true",
                    help="run the simulation as fast as possible (nodes follow /clock)")
     p.add_argument("--no-cameras", action="store_true", help="do not render sim cameras")
