@@ -1,0 +1,139 @@
+"""The policy node and the inference server on the graph with the sim bridge, in one process,
+with a deterministic stand-in for the model (the end-to-end test with a trained checkpoint, in
+separate processes, is in test_deploy_e2e.py)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from hato import rig, topics
+from hato.graph import Parameter, executors
+from hato.graph.msgs import get_message
+
+pytestmark = pytest.mark.graph
+SL = rig.action_slices()
+
+
+class DriftRunner:
+    """Moves every arm's wrist_3 by +0.02 rad per step from the observed joints; hands to 0.3."""
+
+    horizon, action_dim = 16, 24
+    obs_fields = ["eef_pose", "hand_joints", "touch", "arm_joints", "rgb_head"]
+    image_size = (24, 32)
+    control_rate_hz = 10.0
+    train_seeds: list[int] = []
+    task = None
+
+    def __init__(self, delay: float = 0.05, bad_every: int = 0):
+        self.delay, self.bad_every, self.calls, self.prefixes = delay, bad_every, 0, []
+
+    def predict(self, obs, prefix=None, seed=None):
+        assert obs["rgb_head"].shape == (24, 32, 3)
+        self.calls += 1
+        time.sleep(self.delay)
+        out = np.zeros((self.horizon, self.action_dim), np.float32)
+        for s, arm in zip(rig.SIDES, (obs["arm_joints"][:6], obs["arm_joints"][6:]), strict=True):
+            out[:, SL[f"{s}_arm"]] = arm
+            out[:, SL[f"{s}_arm"].start + 5] += 0.02 * np.arange(1, self.horizon + 1)
+            out[:, SL[f"{s}_hand"]] = 0.3
+        if self.bad_every and self.calls % self.bad_every == 0:
+            out[3, 2] = np.nan
+        if prefix is not None:
+            self.prefixes.append(len(prefix))
+            out[: len(prefix)] = prefix
+        return out
+
+    def warmup(self):
+        pass
+
+
+def _graph(runner, aggregate, server_timeout=1.0):
+    from hato_policy.inference_server import InferenceServer
+    from hato_policy.policy_node import PolicyNode
+    from hato_sim.sim_bridge import SimBridge
+
+    sim = SimBridge(parameter_overrides=[
+        Parameter("task", value="slippery_handover"), Parameter("seed", value=3),
+        Parameter("camera_height", value=48), Parameter("camera_width", value=64),
+        Parameter("camera_names", value=["head"]), Parameter("publish_depth", value=False)])
+    server = InferenceServer(runner=runner) if runner is not None else None
+    policy = PolicyNode(parameter_overrides=[Parameter("aggregate", value=aggregate),
+                                             Parameter("server_timeout", value=server_timeout)])
+    return sim, server, policy
+
+
+def _spin(ex, pred, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+        if pred():
+            return True
+    return False
+
+
+@pytest.mark.parametrize("aggregate", ["mean", "inpaint"])
+def test_chunks_become_checked_commands_that_move_the_simulated_arms(graph_context, aggregate):
+    from hato_policy.control import EXECUTING
+
+    runner = DriftRunner(bad_every=4)
+    sim, server, policy = _graph(runner, aggregate)
+    probe = get_message("sensor_msgs/msg/JointState")
+    got = {"cmd": [], "action": []}
+    watch = sim  # any node can host the probe subscriptions
+    watch.create_subscription(probe, topics.arm_joint_command("left"), got["cmd"].append, 10)
+    watch.create_subscription(get_message("std_msgs/msg/Float64MultiArray"),
+                              topics.POLICY_ACTION, got["action"].append, 10)
+    ex = executors.SingleThreadedExecutor()  # the renderer stays on its thread
+    for n in (sim, server, policy):
+        ex.add_node(n)
+    try:
+        q0 = sim.sim.arm_q("left").copy()
+        assert _spin(ex, lambda: policy.state == EXECUTING and len(got["action"]) >= 15, 40.0), \
+            (policy.state, len(got["action"]), server.slot.received)
+        q1 = sim.sim.arm_q("left")
+    finally:
+        ex.shutdown()
+        server.close()
+        for n in (policy, server, sim):
+            n.destroy_node()
+        sim.close()
+    assert q1[5] - q0[5] > 0.05, (q0, q1)  # wrist_3 followed the policy
+    assert np.abs(q1[:5] - q0[:5]).max() < 0.05
+    assert len(got["cmd"]) > 2 * len(got["action"])  # commands stream faster than the steps
+    c = policy.core.counters
+    assert c.refused >= 1 and "non-finite" in c.last_refusal  # every 4th chunk had a NaN
+    assert c.holds >= 1  # it held before the first chunk
+    a = np.array([m.data for m in got["action"]])
+    assert np.all(np.isfinite(a))
+    assert np.abs(np.diff(a[:, SL["left_arm"]], axis=0)).max() <= 1.5 * 0.1 + 1e-6
+    if aggregate == "inpaint":
+        assert runner.prefixes and max(runner.prefixes) >= 1
+
+
+def test_without_a_server_the_rig_holds_and_says_so(graph_context):
+    from hato_policy.control import WAITING
+
+    sim, _server, policy = _graph(None, "mean", server_timeout=0.3)
+    got = []
+    sim.create_subscription(get_message("diagnostic_msgs/msg/DiagnosticStatus"),
+                            topics.POLICY_STATUS, got.append, 10)
+    ex = executors.SingleThreadedExecutor()  # the renderer stays on its thread
+    for n in (sim, policy):
+        ex.add_node(n)
+    try:
+        q0 = sim.sim.arm_q("right").copy()
+        assert _spin(ex, lambda: policy.core.step >= 10, 20.0)
+        q1 = sim.sim.arm_q("right")
+    finally:
+        ex.shutdown()
+        for n in (policy, sim):
+            n.destroy_node()
+        sim.close()
+    assert policy.core.counters.chunks == 0
+    assert np.abs(q1 - q0).max() < 0.02  # still where it was
+    # no server status: no observation can be built, so no state; the node says why
+    assert got and all(m.level >= 1 for m in got)
+    assert policy.state in (WAITING, "no rig state", "starting")
