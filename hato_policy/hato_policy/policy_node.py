@@ -17,6 +17,8 @@ The observation spec comes from the server's latched status (async) or the check
 from __future__ import annotations
 
 import math
+import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -90,6 +92,7 @@ class PolicyNode(Node):
         self._cmd_prev: np.ndarray | None = None
         self._cmd: np.ndarray | None = None
         self._t_cmd = 0.0
+        self._tick_times: deque[float] = deque(maxlen=int(max(10.0, 30.0 * self.rate_hz)))
 
         qos = graph.topic_qos
         self.pub_obs = self.create_publisher(get_message("hato_msgs/msg/PolicyObservation"),
@@ -217,6 +220,7 @@ class PolicyNode(Node):
 
     # --- the control step -----------------------------------------------------------------
     def control(self) -> None:
+        self._tick_times.append(time.monotonic())
         now = self._now()
         obs = self._observation(now) if self.spec is not None else None
         if self.mode == "sync" and obs is not None:
@@ -268,13 +272,22 @@ class PolicyNode(Node):
             self.pub_hand[s].publish(convert.joint_state(rig.hand_joint_names(s),
                                                          np.deg2rad(deg), stamp=stamp))
 
+    def period_stats(self) -> dict[str, float]:
+        """The control loop's wall-clock period over the last ~30 s: p99 deviation from nominal."""
+        t = np.asarray(self._tick_times)
+        if t.size < 3:
+            return {"period_jitter_p99_ms": float("nan"), "period_mean_ms": float("nan")}
+        dev = np.abs(np.diff(t) - 1.0 / self.rate_hz)
+        return {"period_jitter_p99_ms": float(np.percentile(dev, 99) * 1e3),
+                "period_mean_ms": float(np.diff(t).mean() * 1e3)}
+
     def publish_status(self) -> None:
         c = self.core.counters
         values = {"mode": self.mode, "aggregate": self.core.aggregate, "state": self.state,
                   "step": self.core.step, "chunks": c.chunks, "refused": c.refused,
                   "ignored": c.ignored, "hold_steps": c.holds,
                   "limited": self.core.guard.limited, "latency_s": self.core.latency_s,
-                  "last_refusal": c.last_refusal}
+                  "last_refusal": c.last_refusal, **self.period_stats()}
         level = 0 if self.state in (EXECUTING, REPEATING) else 1
         self.pub_status.publish(status_msg("policy_node", level, self.state, values))
 
