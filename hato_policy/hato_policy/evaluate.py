@@ -63,7 +63,7 @@ class EvalPlan:
     device: str = "auto"
     out: str = "eval"
     train_seeds: dict[str, list[int]] = field(default_factory=dict)
-    obs_fields: dict[str, list[str]] = field(default_factory=dict)
+    obs_spec: dict[str, tuple[list[str], tuple[int, int]]] = field(default_factory=dict)
 
 
 # --- seeds ------------------------------------------------------------------------------------
@@ -95,12 +95,13 @@ def choose_seeds(n: int, train_seeds: set[int], start: int | None = None,
     return seeds
 
 
-def checkpoint_info(path: str) -> tuple[list[int], str | None, list[str]]:
-    """(train_seeds, task, obs_fields) of a checkpoint."""
+def checkpoint_info(path: str) -> tuple[list[int], str | None, tuple[list[str], tuple[int, int]]]:
+    """(train_seeds, task, (obs_fields, image_size)) of a checkpoint."""
     from hato_policy.runner import PolicyRunner
 
     runner = PolicyRunner.from_checkpoint(path, device="cpu")
-    return [int(s) for s in runner.train_seeds], runner.task, list(runner.obs_fields)
+    return ([int(s) for s in runner.train_seeds], runner.task,
+            (list(runner.obs_fields), tuple(runner.image_size)))
 
 
 # --- one graph, many trials -------------------------------------------------------------------
@@ -126,15 +127,19 @@ class DeployGraph:
         return roles.build("deploy", opts)
 
     def _camera_params(self) -> dict[str, Any]:
-        """Render only the cameras the checkpoint looks at (none: no rendering at all), unless
-        trials are recorded, where every camera goes into the bag."""
-        fields = self.plan.obs_fields.get(self.checkpoint)
-        if self.plan.record or fields is None:
+        """Render only the cameras the checkpoint looks at (none: no rendering at all), at the
+        size it was trained on (what ``hato demo`` records); every camera when recording."""
+        spec = self.plan.obs_spec.get(self.checkpoint)
+        if spec is None:
             return {}
+        fields, (h, w) = spec
+        size = {"camera_height": int(h), "camera_width": int(w)}
+        if self.plan.record:
+            return size
         cams = [c for c in rig.CAMERAS if f"rgb_{c}" in fields or f"depth_{c}" in fields]
         if not cams:
             return {"cameras": False}
-        return {"camera_names": cams,
+        return {**size, "camera_names": cams,
                 "publish_depth": any(f.startswith("depth_") for f in fields)}
 
     def __enter__(self) -> DeployGraph:
@@ -371,7 +376,7 @@ def table_markdown(plan: EvalPlan, trials: list[Trial], limit: float) -> str:
 
 def write_results(plan: EvalPlan, trials: list[Trial], limit: float) -> None:
     out = Path(plan.out)
-    meta = {k: v for k, v in asdict(plan).items() if k not in ("train_seeds", "obs_fields")}
+    meta = {k: v for k, v in asdict(plan).items() if k not in ("train_seeds", "obs_spec")}
     data = {"plan": meta, "time_limit_s": limit, "summary": summary_rows(trials),
             "trials": [asdict(t) for t in trials]}
     tmp = out / "trials.json.tmp"
@@ -416,7 +421,7 @@ def eval_sim(args: argparse.Namespace) -> int:
     if args.clock not in CLOCKS:
         raise ValueError(f"--clock must be one of {CLOCKS}")
     train: dict[str, list[int]] = {}
-    fields: dict[str, list[str]] = {}
+    fields: dict[str, tuple[list[str], tuple[int, int]]] = {}
     union: set[int] = set()
     for c in args.checkpoint:
         seeds, task, fields[c] = checkpoint_info(c)
