@@ -5,6 +5,8 @@ from setuptools import find_packages, setup
 PACKAGE = "hato_policy"
 # ros2 run hato_policy <executable>: executable -> module with main()
 NODES = {
+    "inference_server": "hato_policy.inference_server",
+    "policy_node": "hato_policy.policy_node",
 }
 
 setup(
