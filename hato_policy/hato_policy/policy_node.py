@@ -192,6 +192,9 @@ class PolicyNode(Node):
         if self.episode is not None and ep != self.episode:
             self.core.new_episode()
             self._cmd_prev = self._cmd = None
+            # readings from before the reset must not become the hold position
+            self.readings.clear()
+            self._images.clear()
             self.get_logger().info(f"new episode {ep} ({msg.task}, seed {msg.seed}): holding "
                                    "until a chunk of it arrives")
         self.episode = ep

@@ -116,3 +116,28 @@ def test_eval_refuses_the_training_seeds(tiny_checkpoint):
                           "99", "--quiet"], capture_output=True, text=True)
     assert out.returncode == 2, out.stdout + out.stderr
     assert f"seeds [{seeds[0]}] were used to train" in out.stderr
+
+
+def test_eval_sim_plays_seeded_trials_and_records_them(graph_domain, tiny_checkpoint, tmp_path):
+    out = tmp_path / "eval"
+    r = subprocess.run([sys.executable, "-m", "hato.cli.main", "eval", "sim", "--checkpoint",
+                        str(tiny_checkpoint), "--trials", "2", "--time-limit", "2",
+                        "--aggregate", "mean", "--out", str(out), "--record",
+                        str(tmp_path / "bags"), "--quiet"],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    import json
+
+    data = json.loads((out / "trials.json").read_text())
+    trials = data["trials"]
+    assert [t["seed"] for t in trials] == [10_000, 10_001]
+    for t in trials:
+        assert t["end"] in ("time_limit", "success"), t
+        assert t["sim_time"] >= 2.0 or t["success"]
+        assert t["chunks"] > 0, t  # the policy acted in every trial
+    assert "| mean | " in (out / "table.md").read_text()
+    assert (out / "results.png").exists()
+    from hato.data.bags import find_bags
+
+    bags = find_bags([tmp_path / "bags"])
+    assert len(bags) == 2, list((tmp_path / "bags").iterdir())
