@@ -174,6 +174,13 @@ def fit_image(img: np.ndarray, size: tuple[int, int], depth: bool) -> np.ndarray
     return np.ascontiguousarray(resize_like_the_dataset(img, size, depth))
 
 
+def fit_observation(obs: dict[str, np.ndarray], spec: ObservationSpec) -> dict[str, np.ndarray]:
+    """The observation with every image at the checkpoint's size (what the server gets after
+    decoding; used where the model runs in the policy node itself)."""
+    return {f: (fit_image(v, spec.image_size, f.startswith("depth_"))
+                if f.startswith(("rgb_", "depth_")) else v) for f, v in obs.items()}
+
+
 # --- dict of arrays <-> PolicyObservation ---------------------------------------------------
 def encode(step: int, obs: dict[str, np.ndarray], spec: ObservationSpec,
            prefix: np.ndarray | None = None, stamp: Any = None) -> Any:

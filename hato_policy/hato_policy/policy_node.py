@@ -254,7 +254,7 @@ class PolicyNode(Node):
         self.core.observation_sent(step, now)
         prefix = self.core.prefix(step)
         try:
-            chunk = self.runner.predict(obs, prefix=prefix)
+            chunk = self.runner.predict(ob.fit_observation(obs, self.spec), prefix=prefix)
         except ValueError as e:
             self._say(f"prediction failed: {e}")
             return

@@ -137,3 +137,31 @@ def test_without_a_server_the_rig_holds_and_says_so(graph_context):
     # no server status: no observation can be built, so no state; the node says why
     assert got and all(m.level >= 1 for m in got)
     assert policy.state in (WAITING, "no rig state", "starting")
+
+
+def test_sync_mode_runs_the_model_in_the_policy_node(graph_context):
+    from hato_policy.control import EXECUTING
+    from hato_policy.policy_node import PolicyNode
+    from hato_sim.sim_bridge import SimBridge
+
+    runner = DriftRunner(delay=0.0)
+    sim = SimBridge(parameter_overrides=[
+        Parameter("task", value="slippery_handover"), Parameter("camera_height", value=48),
+        Parameter("camera_width", value=64), Parameter("camera_names", value=["head"]),
+        Parameter("publish_depth", value=False)])
+    policy = PolicyNode(runner=runner, parameter_overrides=[Parameter("mode", value="sync"),
+                                                            Parameter("aggregate", value="exp")])
+    ex = executors.SingleThreadedExecutor()
+    for n in (sim, policy):
+        ex.add_node(n)
+    try:
+        q0 = sim.sim.arm_q("right").copy()
+        assert _spin(ex, lambda: policy.state == EXECUTING and policy.core.step >= 12, 30.0)
+        q1 = sim.sim.arm_q("right")
+    finally:
+        ex.shutdown()
+        for n in (policy, sim):
+            n.destroy_node()
+        sim.close()
+    assert runner.calls >= 10  # once per step
+    assert q1[5] - q0[5] > 0.05
