@@ -104,7 +104,7 @@ class InferenceServer(Node):
         if prefix is not None and len(prefix) >= self.runner.horizon:
             prefix = prefix[: self.runner.horizon - 1]
         chunk = np.asarray(self.runner.predict(obs, prefix=prefix), dtype=np.float32)
-        req.payload = 0 if prefix is None else len(prefix)  # what _publish needs
+        req.prefix_length = 0 if prefix is None else len(prefix)
         return chunk
 
     def _publish(self, req: Request, chunk: np.ndarray, seconds: float) -> None:
@@ -115,7 +115,7 @@ class InferenceServer(Node):
         msg.names = self.names
         msg.data = np.ascontiguousarray(chunk, dtype=np.float32).reshape(-1)
         msg.inference_time = float(seconds)
-        msg.prefix_length = int(req.payload)
+        msg.prefix_length = int(req.prefix_length)
         self.pub.publish(msg)
         now = self._now()
         if now - self._last_log >= self.log_period:

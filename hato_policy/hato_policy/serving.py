@@ -24,6 +24,7 @@ class Request:
     step: int
     payload: Any  # whatever the caller puts in (the node: the raw message, decoded in the worker)
     received: float  # time.monotonic() on arrival
+    prefix_length: int = 0  # committed rows the prediction kept (set by the predict function)
 
 
 class LatestSlot:
