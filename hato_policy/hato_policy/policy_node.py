@@ -241,6 +241,8 @@ class PolicyNode(Node):
             out.data = np.asarray(tick.command, dtype=np.float64)
             self.pub_action.publish(out)
             self.send_command()
+        else:  # no fresh measurement of the rig: stop streaming targets (the drivers hold)
+            self._cmd_prev = self._cmd = None
         if self.mode == "async" and obs is not None:
             msg = ob.encode(self.core.step, obs, self.spec, self.core.prefix(self.core.step),
                             self.get_clock().now().to_msg())
