@@ -7,7 +7,15 @@
   <maintainer email="maintainers@hato.dev">hato maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>hato</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-diffusers-pip</exec_depend>
+  <exec_depend>python3-safetensors-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

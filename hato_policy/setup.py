@@ -15,6 +15,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
     ],
+    package_data={PACKAGE: ["presets/*.yaml"]},
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="hato maintainers",

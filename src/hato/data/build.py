@@ -456,6 +456,15 @@ def build_dataset(
     if not episodes:
         shutil.rmtree(out, ignore_errors=True)
         raise ValueError(f"no usable episodes ({len(skipped)} skipped)")
+    finish_dataset(out, cfg, specs, episodes, skipped, cursor)
+    return BuildReport(out, len(episodes), cursor, skipped, total_bytes, time.monotonic() - t0)
+
+
+def finish_dataset(out: Path, cfg: BuildConfig, specs: dict[str, tuple[tuple[int, ...], str]],
+                   episodes: list[dict[str, Any]], skipped: list[dict[str, str]],
+                   num_steps: int) -> None:
+    """Split, statistics and meta.json (last) for field files already written under out/data."""
+    cursor = num_steps
     split = make_split(len(episodes), cfg.test_fraction, cfg.seed, cfg.subsets)
     arrays = open_arrays(out, specs, cursor)
     train_rows = np.concatenate([np.arange(episodes[i]["start"],
@@ -482,7 +491,6 @@ def build_dataset(
     tmp = out / "meta.json.tmp"
     tmp.write_text(json.dumps(meta, indent=1))
     tmp.replace(out / "meta.json")
-    return BuildReport(out, len(episodes), cursor, skipped, total_bytes, time.monotonic() - t0)
 
 
 def open_arrays(root: Path | str, specs: dict[str, tuple[tuple[int, ...], str]], n: int

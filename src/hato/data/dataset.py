@@ -101,6 +101,26 @@ def load(root: Path | str) -> HatoData:
     return HatoData(root, meta, arrays, normalizer, split)
 
 
+def resize_image(x: np.ndarray, size: Sequence[int] | None) -> np.ndarray:
+    """Images (..., H, W, 3) uint8 or (..., H, W) depth to (H', W') = ``size``.
+
+    RGB uses area averaging, depth nearest neighbour (averaging would invent depths between a
+    near and a far surface). ``None`` or the same size returns the input unchanged. Training
+    (``HatoDataset(image_size=...)``) and deployment use this one function.
+    """
+    import cv2
+
+    depth = x.dtype != np.uint8 or x.shape[-1] != 3
+    hw = x.shape[-2:] if depth else x.shape[-3:-1]
+    if size is None or tuple(hw) == tuple(size):
+        return x
+    h, w = int(size[0]), int(size[1])
+    interp = cv2.INTER_NEAREST if depth else cv2.INTER_AREA
+    flat = x.reshape(-1, *x.shape[-2:]) if depth else x.reshape(-1, *x.shape[-3:])
+    out = np.stack([cv2.resize(img, (w, h), interpolation=interp) for img in flat])
+    return out.reshape(*x.shape[:-2], h, w) if depth else out.reshape(*x.shape[:-3], h, w, 3)
+
+
 def default_obs_fields(data: HatoData) -> list[str]:
     """The paper's policy inputs: EEF poses, hand joints, touch and every RGB camera."""
     wanted = ["eef_pose", "hand_joints", "touch"] + [f"rgb_{c}" for c in data.cameras]
@@ -136,6 +156,7 @@ class HatoDataset(_TorchDataset):  # type: ignore[misc]
         normalize: bool = True,
         normalizer: Normalizer | None = None,
         episodes: Sequence[int] | None = None,
+        image_size: Sequence[int] | None = None,
     ) -> None:
         if torch is None:
             raise ImportError("HatoDataset needs torch")
@@ -149,6 +170,7 @@ class HatoDataset(_TorchDataset):  # type: ignore[misc]
         if missing:
             raise KeyError(f"fields {missing} not in this dataset ({sorted(self.data.arrays)})")
         self.normalize = normalize
+        self.image_size = tuple(image_size) if image_size is not None else None
         self.normalizer = normalizer or self.data.normalizer
         self.episode_ids = (list(episodes) if episodes is not None
                             else self.data.episode_ids(split, subset))
@@ -190,9 +212,10 @@ class HatoDataset(_TorchDataset):  # type: ignore[misc]
                     x = self.normalizer.normalize(f, x).astype(np.float32)
                 obs[f] = torch.from_numpy(np.ascontiguousarray(x))
             elif f.startswith("rgb_"):
+                x = resize_image(x, self.image_size)
                 obs[f] = torch.from_numpy(np.ascontiguousarray(x.transpose(0, 3, 1, 2)))
             elif f.startswith("depth_"):
-                obs[f] = torch.from_numpy(x.astype(np.float32)[:, None])
+                obs[f] = torch.from_numpy(resize_image(x, self.image_size).astype(np.float32)[:, None])
             else:
                 obs[f] = torch.from_numpy(np.ascontiguousarray(x))
         action = np.asarray(self.data.arrays["action"][act_idx], dtype=np.float32)

@@ -205,3 +205,56 @@ def write_episode(path: Path | str, typestore: Any, spec: SynthSpec | None = Non
     writer.close()
     write_metadata(path, meta)
     return meta
+
+
+def write_mapped_dataset(out: Path | str, episodes: int = 12, steps: int = 40,
+                         image_size: tuple[int, int] = (24, 32),
+                         cameras: tuple[str, ...] = rig.CAMERAS, test_fraction: float = 0.25,
+                         seed: int = 0) -> Path:
+    """A built dataset (no bags) whose actions are a known function of the observations.
+
+    Per episode a start state s0 and a velocity v (both 12-D) are drawn; at step t the EEF-pose
+    field reads s0 + t v, the hand joints encode v (degrees), touch and images are noise, and
+    the action is a fixed linear map of s0 + (t + 1) v (hand targets squashed into 0..1). One
+    observation therefore determines the whole future action chunk, so a policy that learns
+    drives held-out ActionMSE far below predicting the mean.
+    """
+    from hato.data import build
+
+    out = Path(out)
+    rng = np.random.default_rng(seed)
+    cfg = build.BuildConfig(image_size=image_size, cameras=cameras, test_fraction=test_fraction,
+                            seed=seed, subsets=(2, 4, 8))
+    specs = build.field_specs(cfg)
+    (out / "data").mkdir(parents=True, exist_ok=False)
+    mix = rng.normal(size=(rig.ACTION_DIM, 2 * rig.EEF_POSE_DIM)) / np.sqrt(12)
+    hand = np.concatenate([np.arange(6, 12), np.arange(18, 24)])
+    cols: dict[str, list[np.ndarray]] = {f: [] for f in specs}
+    infos = []
+    for e in range(episodes):
+        s0 = rng.uniform(-0.5, 0.5, size=12)
+        v = rng.uniform(-0.02, 0.02, size=12)
+        t = np.arange(steps)[:, None]
+        state = s0 + t * v
+        act = (s0 + (t + 1) * v) @ mix.T
+        act[:, hand] = 1.0 / (1.0 + np.exp(-act[:, hand]))
+        cols["eef_pose"].append(state)
+        cols["hand_joints"].append(np.tile(55.0 + 2000.0 * v, (steps, 1)))
+        cols["touch"].append(rng.uniform(200, 400, size=(steps, 60)))
+        cols["arm_joints"].append(act[:, np.r_[0:6, 12:18]])
+        cols["action"].append(act)
+        for f, (shape, dtype) in specs.items():
+            if f.startswith("rgb_") or f.startswith("depth_"):
+                hi = 256 if dtype == "uint8" else 3000
+                cols[f].append(rng.integers(0, hi, size=(steps, *shape)))
+        cols["timestamp_ns"].append(np.arange(steps) * 100_000_000)
+        cols["episode_index"].append(np.full(steps, e))
+        infos.append({"name": f"mapped{e}", "bag": "", "start_ns": 0, "end_ns": 0,
+                      "task": "mapped", "seed": 1000 + e, "init": "default",
+                      "operator": "synthetic", "success": True, "drops": 0, "index": e,
+                      "start": e * steps, "length": steps, "ticks": steps})
+    for f, (_, dtype) in specs.items():
+        arr = np.concatenate(cols[f]).astype(dtype)
+        (out / "data" / f"{f}.bin").write_bytes(np.ascontiguousarray(arr).tobytes())
+    build.finish_dataset(out, cfg, specs, infos, [], episodes * steps)
+    return out

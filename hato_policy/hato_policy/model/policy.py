@@ -1,0 +1,91 @@
+"""The visuotactile diffusion policy: observation encoder + conditional U-Net + DDPM.
+
+Everything here is in normalised units (actions in [-1, 1], low-dimensional observations
+normalised, images raw); :mod:`hato_policy.runner` converts from and to real units.
+``forward(batch)`` is the training loss (epsilon prediction, MSE), so DistributedDataParallel
+wraps the policy directly; ``sample`` draws an action chunk, optionally continuing a committed
+prefix by replacement inpainting.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+import torch.nn.functional as F
+from diffusers import DDPMScheduler
+from torch import nn
+
+from hato_policy.config import PolicyConfig
+from hato_policy.model.encoders import ObservationEncoder
+from hato_policy.model.unet1d import ConditionalUnet1D
+
+
+def make_scheduler(cfg: PolicyConfig) -> DDPMScheduler:
+    d = cfg.diffusion
+    return DDPMScheduler(num_train_timesteps=d.train_steps, beta_schedule=d.beta_schedule,
+                         variance_type="fixed_small", clip_sample=d.clip_sample,
+                         prediction_type=d.prediction_type, timestep_spacing=d.timestep_spacing)
+
+
+class DiffusionPolicy(nn.Module):
+    def __init__(self, cfg: PolicyConfig, lowdim_dims: Mapping[str, int]) -> None:
+        super().__init__()
+        m = cfg.model
+        missing = [f for f in m.lowdim_inputs if f not in lowdim_dims]
+        if missing:
+            raise ValueError(f"no dimension given for low-dimensional inputs {missing}")
+        self.cfg = cfg
+        self.horizon, self.action_dim = m.horizon, m.action_dim
+        self.encoder = ObservationEncoder(
+            {f: int(lowdim_dims[f]) for f in m.lowdim_inputs}, m.cameras, m.use_depth,
+            m.crop_size, m.mlp_hidden, m.mlp_out, m.resnet.width, m.resnet.feature_dim)
+        self.unet = ConditionalUnet1D(
+            m.action_dim, self.encoder.feature_dim * m.obs_horizon, m.unet.dims,
+            m.unet.kernel_size, m.unet.n_groups, m.unet.step_embed_dim)
+        self.noise_scheduler = make_scheduler(cfg)
+        self.sample_scheduler = make_scheduler(cfg)
+        self.sample_scheduler.set_timesteps(cfg.diffusion.inference_steps)
+
+    def forward(self, batch: Mapping[str, object]) -> torch.Tensor:
+        """batch: {"obs": {field: (B, To, ...)}, "action": (B, T, A)} -> scalar loss"""
+        action = batch["action"]
+        assert isinstance(action, torch.Tensor)
+        cond = self.encoder(batch["obs"])
+        noise = torch.randn_like(action)
+        t = torch.randint(0, self.noise_scheduler.config.num_train_timesteps,
+                          (action.shape[0],), device=action.device)
+        noisy = self.noise_scheduler.add_noise(action, noise, t)
+        pred = self.unet(noisy, t, cond)
+        target = noise if self.cfg.diffusion.prediction_type == "epsilon" else action
+        return F.mse_loss(pred, target)
+
+    @torch.no_grad()
+    def sample(self, obs: Mapping[str, torch.Tensor], prefix: torch.Tensor | None = None,
+               generator: torch.Generator | None = None) -> torch.Tensor:
+        """obs: {field: (B, To, ...)}, prefix: (B, d, A) normalised -> (B, T, A) normalised.
+
+        With a prefix, before every denoising step the first d actions are overwritten with the
+        prefix noised to that step's level, and after the last step with the prefix itself.
+        """
+        cond = self.encoder(obs)
+        b = cond.shape[0]
+        shape = (b, self.horizon, self.action_dim)
+        x = torch.randn(shape, generator=generator, device=cond.device, dtype=cond.dtype)
+        d = 0 if prefix is None else prefix.shape[1]
+        if prefix is not None and (prefix.shape[0] != b or prefix.shape[2] != self.action_dim
+                                   or not 0 <= d < self.horizon):
+            raise ValueError(f"prefix must be (B, 0..{self.horizon - 1}, {self.action_dim}), "
+                             f"got {tuple(prefix.shape)}")
+        sched = self.sample_scheduler
+        for t in sched.timesteps:
+            if d:
+                eps = torch.randn(prefix.shape, generator=generator, device=x.device,
+                                  dtype=x.dtype)
+                x[:, :d] = sched.add_noise(prefix, eps, t.reshape(1))
+            tt = torch.full((b,), int(t), device=x.device, dtype=torch.long)
+            out = self.unet(x, tt, cond)
+            x = sched.step(out, t, x, generator=generator).prev_sample
+        if d:
+            x[:, :d] = prefix
+        return x
