@@ -2,7 +2,8 @@
 cameras), the four paper tasks, and the sim bridge node that speaks the drivers' topics.
 
 ``hato_sim.sim.Sim`` is the simulator without middleware; ``hato_sim.sim_bridge`` wraps it in a
-node; ``hato_sim.scripted`` holds scripted operators for tests and demonstrations.
+node; ``hato_sim.scripted`` holds scripted motions for tests and tools (the task operators are
+in hato_teleop.scripted).
 """
 
 import os as _os

@@ -24,11 +24,6 @@ TIMESTEP = 0.002  # 500 Hz, the UR5e servo rate
 ARM_KP = np.array([3000.0, 3000.0, 2000.0, 500.0, 500.0, 400.0])
 ARM_KV = np.array([110.0, 110.0, 70.0, 14.0, 14.0, 10.0])
 
-# Hand mounting on the flange: the palm normal (+y of the hand) is the flange's +y on the left arm
-# and its +x on the right one, which puts both palms down at the authors' reset poses.
-HAND_MOUNT_QUAT = {"left": "1 0 0 0", "right": "0.70710678 0 0 -0.70710678"}
-
-
 def _fmt(v) -> str:
     return " ".join(repr(float(x)) for x in np.ravel(v))
 
@@ -57,17 +52,18 @@ def wrist_camera(side: str) -> str:
 
 
 def base_pose(side: str) -> np.ndarray:
-    """4x4 pose of an arm base in the world frame."""
-    yaw = rig.ARM_BASE_YAW[side]
-    T = np.eye(4)
-    c, s = math.cos(yaw), math.sin(yaw)
-    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    T[:3, 3] = rig.ARM_BASE_XYZ[side]
-    return T
+    """4x4 pose of an arm base in the world frame (hato.rig.arm_base_pose)."""
+    return rig.arm_base_pose(side)
+
+
+def hand_mount_quat(side: str) -> str:
+    """MJCF quaternion of the hand on the flange, from hato.rig.hand_mount."""
+    yaw = rig.HAND_MOUNT_YAW[side]
+    return _fmt(yaw_quat(yaw))
 
 
 def _arm(side: str) -> str:
-    hand = ability_hand.hand_mjcf_body(side, quat=HAND_MOUNT_QUAT[side], extra=wrist_camera(side))
+    hand = ability_hand.hand_mjcf_body(side, quat=hand_mount_quat(side), extra=wrist_camera(side))
     body = ur5e.arm_mjcf_body(side, tool_children=hand, gravcomp=True)
     pos = rig.ARM_BASE_XYZ[side]
     return (f'<body name="{side}_mount" pos="{_fmt(pos)}" '

@@ -52,15 +52,15 @@ def observe(sim, obs: OperatorObservation) -> OperatorObservation:
     return obs
 
 
-def run_episode(task: str, seed: int, max_time: float = 20.0, quest_hz: float = 72.0,
+def run_episode(task: str, seed: int, init: str = "default", max_time: float = 20.0, quest_hz: float = 72.0,
                 arm_hz: float = 100.0, hand_hz: float = 30.0, hand_max_step: float = 0.1,
                 sim=None, verbose: bool = False) -> EpisodeResult:
     from hato_sim.sim import Sim
 
     if sim is None:
-        sim = Sim(task, seed, camera_height=48, camera_width=64)
+        sim = Sim(task, seed, init, camera_height=48, camera_width=64)
     else:
-        sim.reset(task, seed)
+        sim.reset(task, seed, init)
     op = ScriptedOperator(task, seed)
     arms = {s: ArmTeleop(s, "ik", rate_hz=arm_hz) for s in rig.SIDES}
     hands = {s: HandMapper("relative") for s in rig.SIDES}

@@ -150,7 +150,7 @@ class QuestReader(Node):
         if key != self._episode:
             self._episode = key
             try:  # a new episode: start the task again (its seed varies the operator too)
-                self.operator.reset(msg.task, int(msg.seed) + self.operator.seed_offset)
+                self.operator.reset(msg.task, int(msg.seed))
             except ValueError as e:
                 self.get_logger().error(f"scripted operator cannot do this episode: {e}")
 

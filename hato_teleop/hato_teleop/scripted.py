@@ -24,31 +24,21 @@ from hato_teleop.mapping import (
     DEFAULT_QUEST_ROTATION,
     DEFAULT_TRANSLATION_SCALE,
     ClutchMapper,
-    rot_z,
 )
 from hato_teleop.oculus import ControllerState, QuestFrame
 
-# The hand sits on the flange like this (hato_sim.scene.HAND_MOUNT_QUAT): rotation about z.
-HAND_MOUNT_YAW = {"left": 0.0, "right": -math.pi / 2.0}
 
-
-def _grasp_in_tool(side: str) -> np.ndarray:
-    """Pose of the hand's grasp centre (between palm and finger roots) in the flange frame.
-
-    Axes of the returned frame are the hand's: z along the fingers, y the palm normal.
-    """
-    t = np.eye(4)
-    t[:3, :3] = rot_z(HAND_MOUNT_YAW[side])
+def grasp_in_hand() -> np.ndarray:
+    """Pose of the hand's grasp centre (between palm and finger roots) in the hand frame."""
     g = np.eye(4)
     g[:3, 3] = [0.0, 0.04, ability_hand.PALM_Z0 + 2 * ability_hand.PALM_HALF[2]]
-    return t @ g
+    return g
 
 
-def base_pose(side: str) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = rot_z(rig.ARM_BASE_YAW[side])
-    t[:3, 3] = rig.ARM_BASE_XYZ[side]
-    return t
+def grasp_in_tool(side: str) -> np.ndarray:
+    """Pose of the grasp centre in the flange frame; its axes are the hand's (z along the
+    fingers, y the palm normal)."""
+    return rig.hand_mount(side) @ grasp_in_hand()
 
 
 def hand_frame(fingers: np.ndarray, palm_normal: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -103,10 +93,10 @@ class OperatorObservation:
         return bool(self.objects) and all(s in self.eef and s in self.hand_q for s in rig.SIDES)
 
     def tool_world(self, side: str) -> np.ndarray:
-        return base_pose(side) @ self.eef[side]
+        return rig.arm_base_pose(side) @ self.eef[side]
 
     def grasp_world(self, side: str) -> np.ndarray:
-        return self.tool_world(side) @ _grasp_in_tool(side)
+        return self.tool_world(side) @ grasp_in_tool(side)
 
 
 # A target is computed when its phase starts, from what the operator sees then.
@@ -163,8 +153,6 @@ class _ArmState:
 
 class ScriptedOperator:
     """Plays a task's phases on two virtual controllers. ``step`` once per Quest frame."""
-
-    seed_offset = 0
 
     def __init__(self, task: str, seed: int = 0, translation_scale: float =
                  DEFAULT_TRANSLATION_SCALE, quest_rotation: np.ndarray | None = None,
@@ -304,8 +292,8 @@ class ScriptedOperator:
             a.bias += 0.02 * (want[:3, 3] - seen[:3, 3])
             a.bias = np.clip(a.bias, -0.03, 0.03)
         want[:3, 3] += a.bias
-        tool_world = want @ np.linalg.inv(_grasp_in_tool(a.side))
-        tool_base = np.linalg.inv(base_pose(a.side)) @ tool_world
+        tool_world = want @ np.linalg.inv(grasp_in_tool(a.side))
+        tool_base = np.linalg.inv(rig.arm_base_pose(a.side)) @ tool_world
         if a.trigger > 0.5:
             c = a.mapper.controller_for_target(tool_base)
             # Hand drift: slow, smooth wander of a few tenths of a millimetre (a human hand
@@ -437,13 +425,6 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     ]
 
 
-def _hand_to_grasp(t_hand: np.ndarray) -> np.ndarray:
-    """Grasp-centre pose from a pose of the hand frame (body ``{side}_hand``)."""
-    g = np.eye(4)
-    g[:3, 3] = [0.0, 0.04, ability_hand.PALM_Z0 + 2 * ability_hand.PALM_HALF[2]]
-    return t_hand @ g
-
-
 def _squeeze_pose(side: str, center: np.ndarray, half_width: float, gap: float) -> np.ndarray:
     """Grasp pose with the fingers down and the palm facing ``center`` from the arm's side, the
     palm ``gap`` away from the object's side face; the palm centre sits at ``center``'s height."""
@@ -452,7 +433,7 @@ def _squeeze_pose(side: str, center: np.ndarray, half_width: float, gap: float) 
     palm_half, palm_mid = ability_hand.PALM_HALF[1], ability_hand.PALM_Z0 + ability_hand.PALM_HALF[2]
     hand[:3, 3] = (center + np.array([sgn * (half_width + gap), 0.0, 0.0])
                    - hand[:3, 1] * palm_half - hand[:3, 2] * palm_mid)
-    return _hand_to_grasp(hand)
+    return hand @ grasp_in_hand()
 
 
 def plan_block_stacking(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
@@ -500,26 +481,6 @@ def plan_block_stacking(obs: OperatorObservation, rng: np.random.Generator) -> l
         Phase("release", 0.8, with_hand(at_target(0.004, 0.05), 0.0)),
         Phase("back_off", 1.0, at_target(0.15, 0.05), settle=1.0),
     ]
-
-
-def _opened(side: str, gap: float) -> Target:
-    sgn = 1.0 if side == "left" else -1.0
-
-    def f(o: OperatorObservation) -> np.ndarray:
-        g = o.grasp_world(side)
-        out = g.copy()
-        out[:3, 3] += [sgn * gap, 0.0, 0.0]
-        return out
-    return f
-
-
-def _raised(side: str, dz: float) -> Target:
-    def f(o: OperatorObservation) -> np.ndarray:
-        g = o.grasp_world(side)
-        out = g.copy()
-        out[:3, 3] += [0.0, 0.03, dz]
-        return out
-    return f
 
 
 PLANS: dict[str, Callable[[OperatorObservation, np.random.Generator], list[Phase]]] = {

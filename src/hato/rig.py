@@ -42,6 +42,29 @@ ARM_RESET_DEG = {
 ARM_BASE_YAW = {"left": math.pi / 4.0, "right": -math.pi / 4.0}
 ARM_BASE_XYZ = {"left": np.array([0.22, 0.0, 0.90]), "right": np.array([-0.22, 0.0, 0.90])}
 
+
+def arm_base_pose(side: str) -> np.ndarray:
+    """4x4 pose of an arm base in the world frame."""
+    c, s = math.cos(ARM_BASE_YAW[side]), math.sin(ARM_BASE_YAW[side])
+    t = np.eye(4)
+    t[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    t[:3, 3] = ARM_BASE_XYZ[side]
+    return t
+
+
+# Hand mounting on the flange, a turn about the flange's z: the palm normal (+y of the hand) is
+# the flange's +y on the left arm and its +x on the right one, which puts both palms down at the
+# authors' reset poses. The scene, the scripted operator and every tool use this one transform.
+HAND_MOUNT_YAW = {"left": 0.0, "right": -math.pi / 2.0}
+
+
+def hand_mount(side: str) -> np.ndarray:
+    """4x4 pose of the hand frame (body ``{side}_hand``) in the flange (tool0) frame."""
+    c, s = math.cos(HAND_MOUNT_YAW[side]), math.sin(HAND_MOUNT_YAW[side])
+    t = np.eye(4)
+    t[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    return t
+
 # --- Psyonic Ability Hands ---------------------------------------------------------------------
 HAND_JOINTS: tuple[str, ...] = (
     "index",

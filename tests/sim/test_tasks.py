@@ -224,28 +224,13 @@ def test_unknown_task_and_bad_seed_are_rejected(stacking_sim):
 
 
 @pytest.mark.parametrize("seed,init", [(0, "default"), (2, "rare")])
-def test_a_scripted_bimanual_operator_completes_block_stacking(stacking_sim, seed, init):
-    from hato_sim import scripted
+def test_the_scripted_operator_completes_block_stacking_in_process(stacking_sim, seed, init):
+    from hato_teleop.inprocess import run_episode
 
-    sim = stacking_sim
-    sim.reset("block_stacking", seed, init)
-    picked = []
-    orig_step = sim.step
-
-    def step(n=1):
-        orig_step(n)
-        picked.append(sim.pickup)
-
-    sim.step = step
-    try:
-        scripted.stack_blocks(sim)
-    finally:
-        del sim.step
-    sim.step(int((STABLE_S + 0.3) / sim.timestep))
-    assert any(picked) and sim.pickup
-    assert sim.success
-    touch = [sim.touch(s).max() for s in rig.SIDES]
-    assert max(touch) <= rig.TOUCH_IDLE_RANGE[1]  # hands released
+    r = run_episode("block_stacking", seed, init=init, sim=stacking_sim, max_time=25.0)
+    assert r.pickup and r.success, r
+    s = stacking_sim.snapshot()
+    assert s.pos["blue_block"][2] > s.pos["red_block"][2] > s.pos["yellow_block"][2]
 
 
 def test_beads_stay_in_the_bottle_and_the_cup_holds_what_is_poured_in():
@@ -289,14 +274,13 @@ def test_steak_in_the_pan_is_not_served_and_on_the_plate_it_is():
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_a_scripted_bimanual_operator_completes_the_slippery_handover(seed):
-    from hato_sim import scripted
+def test_the_scripted_operator_completes_the_slippery_handover_in_process(seed):
+    from hato_teleop.inprocess import run_episode
 
     sim = Sim("slippery_handover", seed, camera_height=60, camera_width=80)
     try:
-        scripted.handover(sim)
-        sim.step(int((STABLE_S + 0.3) / sim.timestep))
-        assert sim.pickup and sim.success
+        r = run_episode("slippery_handover", seed, sim=sim, max_time=25.0)
+        assert r.pickup and r.success, r
         s = sim.snapshot()
         assert s.touching("object", "left_hand") and not s.touching("object", "right_hand")
         assert sim.touch("left").max() > rig.TOUCH_CONTACT_THRESHOLD  # the receiver feels it
