@@ -2,8 +2,9 @@
 
 A detector reads a :class:`Snapshot` (object poses and velocities, which bodies touch which, hand
 positions), so it can be checked on constructed states without running physics. A
-:class:`TaskMonitor` adds what needs time: pickup latches once seen, success must hold
-continuously for ``STABLE_S`` seconds ("stably" in the paper's task definitions).
+:class:`TaskMonitor` adds what needs time: pickup latches once seen, success counts only after the
+pickup and must hold continuously for ``STABLE_S`` seconds ("stably" in the paper's task
+definitions).
 """
 
 from __future__ import annotations
@@ -87,6 +88,9 @@ class Task:
     name = ""
     objects: tuple[str, ...] = ()  # free bodies whose poses are published
     inits: tuple[str, ...] = ("default",)
+    # A trial succeeds only after its pickup was seen (the TaskMonitor latches it): an end state
+    # that was never worked for (objects placed there, a pile never lifted) is not a success.
+    requires_pickup = True
 
     def mjcf(self) -> str:
         """Fixtures and free bodies added to the world body."""
@@ -167,9 +171,13 @@ class SlipperyHandover(Task):
         return lifted and not s.touching_any("object", ("box", *SUPPORTS))
 
     def pickup_now(self, s):
-        return self._off_support(s) and s.touching_any("object", HANDS)
+        """The giver alone lifts the object off the box (the receiver taking it straight off the
+        box is no handover)."""
+        return (self._off_support(s) and s.touching("object", self.giver)
+                and not s.touching("object", self.receiver))
 
     def success_now(self, s):
+        """After the giver's pickup: the receiver alone holds it still, the hands apart."""
         apart = np.linalg.norm(s.hand_pos["left_hand"] - s.hand_pos["right_hand"])
         return (self._off_support(s) and s.touching("object", self.receiver)
                 and not s.touching("object", self.giver) and s.speed("object") < REST_SPEED
@@ -219,15 +227,18 @@ class BlockStacking(Task):
         }
 
     def pickup_now(self, s):
+        """Both moved blocks in the air (off the table and the yellow block), held by hands."""
         rest = TABLE_TOP_Z + self.HALF
-        return all(s.pos[b][2] > rest + LIFT_M and not s.touching_any(b, SUPPORTS)
-                   for b in self.moved)
+        off = all(s.pos[b][2] > rest + LIFT_M
+                  and not s.touching_any(b, (*SUPPORTS, "yellow_block")) for b in self.moved)
+        return off and any(s.touching_any(b, HANDS) for b in self.moved)
 
     def success_now(self, s):
+        """Released and at rest on the yellow block in the order the pile started in: red on
+        yellow, blue on red."""
         h = self.HALF
         y = s.pos["yellow_block"]
-        moved = sorted(self.moved, key=lambda b: s.pos[b][2])
-        for level, b in enumerate(moved, start=1):
+        for level, b in enumerate(self.moved, start=1):  # bottom to top, as initialised
             p = s.pos[b]
             if abs(p[2] - (y[2] + 2 * h * level)) > 0.015:
                 return False
@@ -331,6 +342,7 @@ class WinePouring(Task):
                    for o in self.objects)
 
     def success_now(self, s):
+        """Beads in the cup; bottle and cup back, upright and let go, on the stool or table."""
         if self.beads_in_cup(s) < self.BEADS_IN_CUP * self.N_BEADS:
             return False
         for o in self.objects:
@@ -346,6 +358,7 @@ class SteakServing(Task):
 
     name = "steak_serving"
     objects = ("pan", "steak", "spatula", "plate")
+    tools = ("pan", "spatula")
     PAN_R, PLATE_R = 0.09, 0.10
     STEAK_HALF = (0.045, 0.032, 0.008)
 
@@ -396,10 +409,20 @@ class SteakServing(Task):
                    for o in ("pan", "spatula"))
 
     def success_now(self, s):
+        """The steak at rest on the plate alone; pan and spatula each held or put down."""
         d = s.pos["steak"] - s.pos["plate"]
-        return (s.touching("steak", "plate") and np.hypot(d[0], d[1]) < self.PLATE_R
-                and not s.touching_any("steak", ("spatula", "pan", *HANDS, "table"))
-                and s.speed("steak") < REST_SPEED)
+        served = (s.touching("steak", "plate") and np.hypot(d[0], d[1]) < self.PLATE_R
+                  and not s.touching_any("steak", ("spatula", "pan", *HANDS, *SUPPORTS))
+                  and s.speed("steak") < REST_SPEED)
+        return served and all(self._held_or_put_down(s, o) for o in self.tools)
+
+    def _held_or_put_down(self, s: Snapshot, o: str) -> bool:
+        if s.touching(o, "floor"):
+            return False  # dropped
+        if s.touching_any(o, HANDS):
+            return True
+        resting_on = ("table", "plate", *(t for t in self.tools if t != o))
+        return s.touching_any(o, resting_on) and s.speed(o) < REST_SPEED
 
 
 TASKS: dict[str, type[Task]] = {t.name: t for t in (SlipperyHandover, BlockStacking, WinePouring,
@@ -429,7 +452,7 @@ class TaskMonitor:
     def update(self, s: Snapshot, t: float) -> None:
         if self.task.pickup_now(s):
             self.pickup = True
-        if self.task.success_now(s):
+        if self.task.success_now(s) and (self.pickup or not self.task.requires_pickup):
             if self._since is None:
                 self._since = t
             self.success = t - self._since >= self.stable_s

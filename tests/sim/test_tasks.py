@@ -36,22 +36,27 @@ def snap(pos, contacts=(), vel=None, quat=None, hands=((0.2, -0.4, 1.0), (-0.2, 
 
 # --- slippery handover ------------------------------------------------------------------------
 
+def _handover_states(t):
+    high = t.box_top + 0.2
+    return ({"object": (-0.16, -0.45, t.box_top + t.RADIUS)}, {"object": (0.0, -0.45, high)})
+
+
 def test_handover_detectors():
     t = SlipperyHandover()
-    high = t.box_top + 0.2
-    on_box = {"object": (-0.16, -0.45, t.box_top + t.RADIUS)}
-    held = {"object": (0.0, -0.45, high)}
+    on_box, held = _handover_states(t)
     # resting on the box: nothing
     s = snap(on_box, [("object", "box")])
     assert not t.pickup_now(s) and not t.success_now(s)
     # the giver holds it up: pickup, not success
     s = snap(held, [("object", "right_hand")])
     assert t.pickup_now(s) and not t.success_now(s)
-    # both hands on it (mid-handover): not yet
-    assert not t.success_now(snap(held, [("object", "right_hand"), ("object", "left_hand")]))
-    # the receiver alone holds it, hands apart: success
+    # both hands on it (mid-handover): not yet, and no pickup by one hand either
+    both = snap(held, [("object", "right_hand"), ("object", "left_hand")])
+    assert not t.success_now(both) and not t.pickup_now(both)
+    # the receiver alone holds it, hands apart: success (the monitor also wants the pickup)
     s = snap(held, [("object", "left_hand")])
-    assert t.pickup_now(s) and t.success_now(s)
+    assert t.success_now(s)
+    assert not t.pickup_now(s)  # the receiver holding it is not the giver's pickup
     # ... but not with the hands closer than 10 cm
     close = ((0.0, -0.4, 1.0), (0.05, -0.4, 1.0))
     assert not t.success_now(snap(held, [("object", "left_hand")], hands=close))
@@ -59,6 +64,27 @@ def test_handover_detectors():
     assert not t.success_now(snap(held, [("object", "left_hand")], vel={"object": (0, 0, -0.3)}))
     # dropped back onto the box while touching the receiver: not success
     assert not t.success_now(snap(on_box, [("object", "left_hand"), ("object", "box")]))
+    # dropped on the table or floor
+    low = {"object": (0.0, -0.45, 0.76)}
+    assert not t.success_now(snap(low, [("object", "left_hand"), ("object", "table")]))
+
+
+def test_handover_without_a_handover_is_no_success():
+    """The receiver takes the object straight off the box and holds it up: the giver never
+    picked it up, so however long it is held this is not a handover."""
+    t = SlipperyHandover()
+    on_box, held = _handover_states(t)
+    mon = TaskMonitor(t)
+    mon.update(snap(on_box, [("object", "box")]), 0.0)
+    mon.update(snap(on_box, [("object", "box"), ("object", "left_hand")]), 0.5)
+    for k in range(10):
+        mon.update(snap(held, [("object", "left_hand")]), 1.0 + 0.2 * k)
+    assert not mon.pickup and not mon.success
+    # the same hold after the giver's pickup is a handover
+    mon.update(snap(held, [("object", "right_hand")]), 3.0)
+    for k in range(10):
+        mon.update(snap(held, [("object", "left_hand")]), 4.0 + 0.2 * k)
+    assert mon.pickup and mon.success
 
 
 # --- block stacking ---------------------------------------------------------------------------
@@ -76,10 +102,17 @@ def test_stacking_detectors():
     assert t.success_now(snap(stacked, [("yellow_block", "table"), ("red_block", "yellow_block")]))
     # still held by a hand: not released yet
     assert not t.success_now(snap(stacked, [("red_block", "left_hand")]))
+    assert not t.success_now(snap(stacked, [("yellow_block", "right_hand")]))
     # the pile sits on the table beside the yellow block
     beside = dict(stacked, red_block=stacked["yellow_block"] + [0.2, 0, 0],
                   blue_block=stacked["yellow_block"] + [0.2, 0, 2 * h])
     assert not t.success_now(snap(beside))
+    # upside down: blue on yellow, red on top (the pile must keep the order it started in)
+    flipped = dict(stacked, red_block=stacked["blue_block"], blue_block=stacked["red_block"])
+    assert not t.success_now(snap(flipped))
+    # one block on yellow, the other fell beside it
+    fell = dict(stacked, blue_block=stacked["yellow_block"] + [0.15, 0, 0])
+    assert not t.success_now(snap(fell))
     # hanging over the edge
     assert not t.success_now(snap(_stack(h, dx=1.5 * h)))
     # toppling
@@ -91,6 +124,15 @@ def test_stacking_detectors():
     resting = dict(stacked, red_block=(-0.1, -0.45, TABLE_TOP_Z + h),
                    blue_block=(-0.1, -0.45, TABLE_TOP_Z + 3 * h))
     assert not t.pickup_now(snap(resting, [("red_block", "table")]))
+    # a stacked end state that was never picked up is no success
+    mon = TaskMonitor(t)
+    for k in range(10):
+        mon.update(snap(stacked), 0.2 * k)
+    assert not mon.success
+    mon.update(snap(lifted, [("red_block", "left_hand"), ("blue_block", "right_hand")]), 3.0)
+    for k in range(10):
+        mon.update(snap(stacked), 4.0 + 0.2 * k)
+    assert mon.pickup and mon.success
 
 
 def test_stacking_success_in_physics_needs_the_pile_to_stay_put(stacking_sim):
@@ -101,6 +143,7 @@ def test_stacking_success_in_physics_needs_the_pile_to_stay_put(stacking_sim):
     h = BlockStacking.HALF
     sim.set_object_pose("red_block", y + [0, 0, 2 * h + 1e-3])
     sim.set_object_pose("blue_block", y + [0.005, 0, 4 * h + 2e-3])
+    sim.monitor.pickup = True  # as if the hands had carried it there
     sim.step(int(0.2 / sim.timestep))
     assert not sim.success  # not yet stable for long enough
     sim.step(int((STABLE_S + 0.1) / sim.timestep))
@@ -138,13 +181,31 @@ def test_pouring_detectors():
     beads_in_cup = {b: cup + [0.0, 0.0, 0.02] for b in t.bead_names()}
     beads_in_bottle = {b: bottle + [0.0, 0.0, 0.05] for b in t.bead_names()}
     standing = [("cup", "stool"), ("bottle", "stool")]
-    assert t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_cup}, standing))
-    assert not t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_bottle}, standing))
+    both = {"cup": cup, "bottle": bottle}
+    assert t.success_now(snap({**both, **beads_in_cup}, standing))
+    # on the table instead of the stool: put back too
+    assert t.success_now(snap({**both, **beads_in_cup}, [("cup", "table"), ("bottle", "table")]))
+    # nothing poured
+    assert not t.success_now(snap({**both, **beads_in_bottle}, standing))
+    # poured beside the cup: spilled on the stool
+    spilled = {b: cup + [0.12, 0.0, 0.01] for b in t.bead_names()}
+    assert not t.success_now(snap({**both, **spilled}, standing))
+    # fewer than half made it in
+    names = t.bead_names()
+    some = {b: (cup + [0, 0, 0.02] if i < len(names) // 3 else cup + [0.12, 0, 0.01])
+            for i, b in enumerate(names)}
+    assert not t.success_now(snap({**both, **some}, standing))
+    # the bottle lies on its side
     tipped = {"bottle": np.array([0.7071068, 0.7071068, 0.0, 0.0])}
-    assert not t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_cup}, standing,
-                                  quat=tipped))
-    assert not t.success_now(snap({"cup": cup, "bottle": bottle, **beads_in_cup},
-                                  [*standing, ("bottle", "right_hand")]))
+    assert not t.success_now(snap({**both, **beads_in_cup}, standing, quat=tipped))
+    # still held
+    assert not t.success_now(snap({**both, **beads_in_cup}, [*standing, ("bottle", "right_hand")]))
+    # the cup is still in the air (not put back)
+    raised = {"cup": cup + [0, 0, 0.15], "bottle": bottle}
+    in_raised = {b: raised["cup"] + [0.0, 0.0, 0.02] for b in t.bead_names()}
+    assert not t.success_now(snap({**raised, **in_raised}, [("bottle", "stool")]))
+    # still sliding
+    assert not t.success_now(snap({**both, **beads_in_cup}, standing, vel={"cup": (0.2, 0, 0)}))
     up = {"cup": cup + [0, 0, 0.2], "bottle": bottle + [0, 0, 0.2], **beads_in_bottle}
     assert t.pickup_now(snap(up, [("cup", "left_hand"), ("bottle", "right_hand")]))
     assert not t.pickup_now(snap(up, [("cup", "left_hand")]))
@@ -156,13 +217,31 @@ def test_serving_detectors():
     plate = np.array([-0.05, -0.6, z])
     pos = {"plate": plate, "steak": plate + [0.02, 0, 0.02], "pan": np.array([0.17, -0.45, z]),
            "spatula": np.array([-0.12, -0.45, z])}
-    assert t.success_now(snap(pos, [("steak", "plate")]))
-    assert not t.success_now(snap(pos, [("steak", "plate"), ("steak", "spatula")]))
+    down = [("pan", "table"), ("spatula", "table")]
+    held = [("pan", "left_hand"), ("spatula", "right_hand")]
+    assert t.success_now(snap(pos, [("steak", "plate"), *down]))
+    assert t.success_now(snap(pos, [("steak", "plate"), *held]))  # tools still in the hands
+    # still on the spatula
+    assert not t.success_now(snap(pos, [("steak", "plate"), ("steak", "spatula"), *down]))
+    # still in the pan
+    assert not t.success_now(snap(pos, [("steak", "pan"), *down]))
+    # on the table beside the plate
     off = dict(pos, steak=plate + [0.3, 0, 0.02])
-    assert not t.success_now(snap(off, [("steak", "table")]))
+    assert not t.success_now(snap(off, [("steak", "table"), *down]))
+    # on the plate's rim, hanging onto the table
+    rim = dict(pos, steak=plate + [0.11, 0, 0.02])
+    assert not t.success_now(snap(rim, [("steak", "plate"), ("steak", "table"), *down]))
+    # sliding over the plate
+    assert not t.success_now(snap(pos, [("steak", "plate"), *down], vel={"steak": (0.3, 0, 0)}))
+    # the pan was dropped on the floor
+    dropped = [("pan", "floor"), ("spatula", "table")]
+    assert not t.success_now(snap(pos, [("steak", "plate"), *dropped]))
+    # the spatula is falling (touching nothing, moving)
+    falling = [("steak", "plate"), ("pan", "table")]
+    assert not t.success_now(snap(pos, falling, vel={"spatula": (0, 0, -1.0)}))
     up = dict(pos, pan=pos["pan"] + [0, 0, 0.15], spatula=pos["spatula"] + [0, 0, 0.15])
-    assert t.pickup_now(snap(up, [("pan", "left_hand"), ("spatula", "right_hand")]))
-    assert not t.pickup_now(snap(pos, [("pan", "left_hand"), ("spatula", "right_hand")]))
+    assert t.pickup_now(snap(up, held))
+    assert not t.pickup_now(snap(pos, held))
 
 
 def test_monitor_latches_pickup_and_needs_success_to_hold():
@@ -249,6 +328,7 @@ def test_beads_stay_in_the_bottle_and_the_cup_holds_what_is_poured_in():
             a = 2 * np.pi * i / 6
             sim.set_object_pose(b, cup + [0.018 * np.cos(a), 0.018 * np.sin(a),
                                           task.CUP_H + 0.02 + 0.014 * (i // 6)])
+        sim.monitor.pickup = True  # as if bottle and cup had been lifted to pour
         sim.step(int(1.0 / sim.timestep))
         s = sim.snapshot()
         assert task.beads_in_cup(s) == task.N_BEADS
@@ -267,6 +347,7 @@ def test_steak_in_the_pan_is_not_served_and_on_the_plate_it_is():
         assert not sim.success and sim.snapshot().touching("steak", "pan")
         plate, _ = sim.object_poses()["plate"]
         sim.set_object_pose("steak", plate + [0.01, 0.0, 0.01 + SteakServing.STEAK_HALF[2] + 2e-3])
+        sim.monitor.pickup = True  # as if pan and spatula had served it
         sim.step(int((STABLE_S + 0.2) / sim.timestep))
         assert sim.success
     finally:
