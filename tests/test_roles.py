@@ -57,3 +57,17 @@ def test_up_list_prints_runnable_commands():
     quest = next(line for line in out if "quest_reader" in line)
     assert "-p source:=oculus" in quest  # hardware defaults to the Quest app
     assert all("-p left_arm_ik_controller:mode:=delta" in line for line in out)
+
+
+def test_lockstep_clock_reaches_the_bridge_and_every_controller():
+    nodes = {n.name: n for n in roles.build("record", roles.RoleOptions(clock="lockstep"))}
+    assert nodes["sim_bridge"].params["clock"] == "lockstep"
+    for name in ("quest_reader", "left_arm_ik_controller", "right_hand_controller"):
+        assert nodes[name].params["lockstep"] is True
+        assert nodes[name].params["use_sim_time"] is True
+    assert nodes["recorder"].params["use_sim_time"] is True
+    assert "lockstep" not in nodes["recorder"].params  # it listens, it does not answer ticks
+    fast = {n.name: n for n in roles.build("teleop", roles.RoleOptions(real_time=False))}
+    assert "lockstep" not in fast["quest_reader"].params and "clock" not in fast["sim_bridge"].params
+    with pytest.raises(ValueError, match="lockstep clock needs the scripted source"):
+        roles.build("teleop", roles.RoleOptions(clock="lockstep", source="replay"))

@@ -1,11 +1,24 @@
 """sim_bridge: the simulated rig on the hardware drivers' topics.
 
-Run: ``python -m hato_sim.sim_bridge --ros-args -p task:=block_stacking -p real_time:=false``.
+Run: ``python -m hato_sim.sim_bridge --ros-args -p task:=block_stacking -p clock:=fast``.
 Subscribes to exactly the arm and hand command topics the UR5e and Ability Hand drivers take,
 publishes exactly their state topics (arm and hand joint states, EEF poses, touch, camera images
 and CameraInfo), plus /clock, /sim/task_status and /sim/objects; /sim/reset starts a new episode.
-Physics runs at physics_hz, locked to the wall clock (real_time) or as fast as it can go, with
-every stamp and /clock in simulated time.
+Every stamp and /clock is simulated time. Physics runs at physics_hz under one of three clocks:
+
+- ``real_time``: locked to the wall clock.
+- ``fast``: as fast as it can go; nodes follow /clock (use_sim_time).
+- ``lockstep``: one control tick (1 / state_hz) at a time, and a tick only once every controller
+  has answered the previous one. The bridge publishes /clock, the rig state and /sim/objects
+  stamped with the tick's time ``t``, then waits. A participant answers tick ``t`` by publishing
+  on its command topic (each of ``lockstep_topics``, by default the four arm and hand
+  joint_command topics) a message with ``header.stamp == t``, computed from the inputs stamped
+  ``t``; with nothing to command it sends an empty JointState (no names) stamped ``t``. Commands
+  stamped before the current tick are ignored. Nobody answering for ``lockstep_resend`` seconds
+  makes the bridge publish the tick again (a participant re-sends its answer), with a warning
+  naming the silent topics. hato.lockstep.TickGate does a participant's bookkeeping; the teleop
+  nodes take ``lockstep:=true``. The same seed then gives the same episode on any machine, and
+  controller delay does not grow with the real-time factor.
 """
 
 from __future__ import annotations
@@ -15,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from hato import graph, rig, topics
+from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_sim import fastmsg
@@ -27,6 +40,7 @@ from hato_sim.tasks import TASKS
 MAX_CATCHUP_S = 0.05
 TICK_S = 0.002  # real time: how often the loop looks at the wall clock
 FAST_TICK_S = 1e-4  # as fast as possible: the loop runs back to back, commands in between
+CLOCKS = ("real_time", "fast", "lockstep")
 
 
 def _param(node: Node, name: str, default: Any, text: str) -> Any:
@@ -43,9 +57,27 @@ class SimBridge(Node):
         task = str(_param(self, "task", "block_stacking", f"task: one of {sorted(TASKS)}"))
         seed = int(_param(self, "seed", 0, "seed of the first episode's initial state"))
         init = str(_param(self, "init", "default", "initialisation: default or rare"))
-        self.real_time = bool(_param(self, "real_time", True,
-                                     "lock simulated time to the wall clock; false runs as fast "
-                                     "as possible (follow /clock with use_sim_time)"))
+        real_time = bool(_param(self, "real_time", True,
+                                "lock simulated time to the wall clock; false runs as fast as "
+                                "possible (follow /clock with use_sim_time); see clock"))
+        clock = str(_param(self, "clock", "", f"one of {CLOCKS}; empty: real_time or fast as "
+                                              "the real_time parameter says"))
+        self.clock = clock or ("real_time" if real_time else "fast")
+        if self.clock not in CLOCKS:
+            raise ValueError(f"parameter clock must be one of {CLOCKS}, got {clock!r}")
+        self.real_time = self.clock == "real_time"
+        self.lockstep = self.clock == "lockstep"
+        command_topics = [t.name for t in topics.RIG_COMMAND_TOPICS]
+        self.lockstep_topics = list(_param(
+            self, "lockstep_topics", command_topics,
+            "lockstep: the command topics that must answer each tick"))
+        self.lockstep_resend = float(_param(
+            self, "lockstep_resend", 1.0,
+            "lockstep: wall seconds without every answer before the tick is published again"))
+        bad = [t for t in self.lockstep_topics if t not in command_topics]
+        if bad or not self.lockstep_topics:
+            raise ValueError(f"parameter lockstep_topics must be a non-empty subset of "
+                             f"{command_topics}, got {self.lockstep_topics}")
         physics_hz = float(_param(self, "physics_hz", 500.0, "physics rate (Hz)"))
         self.state_hz = float(_param(self, "state_hz", 100.0, "joint state/touch/pose rate (Hz)"))
         self.camera_hz = float(_param(self, "camera_hz", 10.0, "camera frame rate (Hz)"))
@@ -61,7 +93,8 @@ class SimBridge(Node):
             "seconds (simulated) without an arm command before the arm holds where it is"))
         for name, v in (("state_hz", self.state_hz), ("camera_hz", self.camera_hz),
                         ("objects_hz", self.objects_hz), ("command_timeout",
-                                                          self.command_timeout)):
+                                                          self.command_timeout),
+                        ("lockstep_resend", self.lockstep_resend)):
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"parameter {name} must be positive, got {v}")
         if self.state_hz > physics_hz or self.camera_hz > physics_hz:
@@ -102,17 +135,26 @@ class SimBridge(Node):
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.sim_time
         self._last_status: tuple | None = None
+        # lockstep: the tick being answered (ns) and the stamp each command topic last answered
+        self._tick_ns = -1
+        self._answered: dict[str, int] = {}
+        self._tick_wall = time.monotonic()
+        self.ticks = 0
         self.timer = self.create_timer(TICK_S if self.real_time else FAST_TICK_S, self.tick)
         self.get_logger().info(
             f"sim {task} seed {seed} ({init}), physics {physics_hz:g} Hz, state "
             f"{self.state_hz:g} Hz, cameras {self.cameras or 'off'} at {self.camera_hz:g} Hz "
-            f"{w}x{h}, {'real time' if self.real_time else 'as fast as possible'}")
+            f"{w}x{h}, clock {self.clock}")
 
     # --- commands ------------------------------------------------------------------------------
     def _arm_callback(self, side: str):
         names = rig.arm_joint_names(side)
 
+        topic = topics.arm_joint_command(side)
+
         def on_arm(msg: Any) -> None:
+            if not self._accept(topic, msg):
+                return
             try:
                 q = convert.joint_positions(msg, names)
                 self.sim.set_arm_targets(side, q)
@@ -128,7 +170,11 @@ class SimBridge(Node):
     def _hand_callback(self, side: str):
         names = rig.hand_joint_names(side)
 
+        topic = topics.hand_joint_command(side)
+
         def on_hand(msg: Any) -> None:
+            if not self._accept(topic, msg):
+                return
             try:
                 self.sim.set_hand_targets(side, convert.joint_positions(msg, names))
             except (KeyError, ValueError) as e:
@@ -136,6 +182,16 @@ class SimBridge(Node):
                                           throttle_duration_sec=1.0)
 
         return on_hand
+
+    def _accept(self, topic: str, msg: Any) -> bool:
+        """Whether to apply a command; in lockstep it also counts as the topic's answer."""
+        if not self.lockstep:
+            return True
+        t = lockstep.stamp_ns(msg)
+        if t < self._tick_ns or self._answered.get(topic) == t:
+            return False  # an answer to a tick already done, or a second copy (a re-send)
+        self._answered[topic] = t
+        return len(msg.name) > 0  # an empty message answers with nothing to command
 
     def on_reset(self, msg: Any) -> None:
         task = msg.task or self.sim.task.name
@@ -152,11 +208,17 @@ class SimBridge(Node):
         self._last_status = None
         self.get_logger().info(f"reset: {self.sim.task.name} seed {self.sim.seed} "
                                f"({self.sim.init}), episode {self.sim.episode}")
-        self._publish_state()
-        self._publish_status(force=True)
+        self._publish_status(force=True)  # first: the operator learns of the new episode
+        if self.lockstep:
+            self._start_tick()
+        else:
+            self._publish_state()
 
     # --- the loop ------------------------------------------------------------------------------
     def tick(self) -> None:
+        if self.lockstep:
+            self._lockstep_tick()
+            return
         if self.real_time:
             target = self._sim0 + (time.monotonic() - self._wall0)
             behind = target - self.sim.sim_time
@@ -166,16 +228,53 @@ class SimBridge(Node):
             n = int(behind / self.dt)
         else:
             n = max(1, int(round(1.0 / (self.state_hz * self.dt))))
+        self._advance(n)
+
+    def _advance(self, n: int) -> None:
+        """Step physics ``n`` steps, publishing what falls due on the way."""
         if n <= 0:
             return
         while n > 0:
             t = self.sim.sim_time
-            nxt = min(self._next_state, self._next_cam if self.cameras else np.inf)
-            k = min(n, max(1, int(np.ceil((nxt - t) / self.dt - 1e-9))))
+            nxt = min(np.inf if self.lockstep else self._next_state,
+                      self._next_cam if self.cameras else np.inf)
+            k = n if nxt == np.inf else min(n, max(1, int(np.ceil((nxt - t) / self.dt - 1e-9))))
             self._watchdog()
             self.sim.step(k)
             n -= k
             self._events()
+
+    # --- lockstep -----------------------------------------------------------------------------
+    def _start_tick(self) -> None:
+        """Publish the current state as the tick to answer and wait for the answers."""
+        self._tick_ns = int(round(self.sim.sim_time * 1e9))
+        self._tick_wall = time.monotonic()
+        self._publish_tick()
+
+    def _publish_tick(self, again: bool = False) -> None:
+        """The tick's inputs, all stamped alike: the rig state and the object poses (and the
+        task status when it changed: the scripted operator starts an episode on it)."""
+        self._publish_status(force=again)
+        self._publish_state()
+        self._publish_objects()
+
+    def _lockstep_tick(self) -> None:
+        if self._tick_ns < 0:  # the first tick: the state as it is now
+            self._start_tick()
+            return
+        silent = [t for t in self.lockstep_topics if self._answered.get(t, -1) < self._tick_ns]
+        if silent:
+            waited = time.monotonic() - self._tick_wall
+            if waited >= self.lockstep_resend:
+                self.get_logger().warning(
+                    f"lockstep: no answer to tick {self._tick_ns * 1e-9:.3f} s on {silent} for "
+                    f"{waited:.1f} s; publishing it again", throttle_duration_sec=5.0)
+                self._tick_wall = time.monotonic()
+                self._publish_tick(again=True)
+            return
+        self._advance(max(1, int(round(1.0 / (self.state_hz * self.dt)))))
+        self.ticks += 1
+        self._start_tick()
 
     def _watchdog(self) -> None:
         now = self.sim.sim_time
@@ -190,13 +289,13 @@ class SimBridge(Node):
 
     def _events(self) -> None:
         t = self.sim.sim_time
-        if t + 1e-9 >= self._next_state:
+        if not self.lockstep and t + 1e-9 >= self._next_state:  # lockstep: once per tick
             self._next_state = t + 1.0 / self.state_hz
             self._publish_state()
         if self.cameras and t + 1e-9 >= self._next_cam:
             self._next_cam = t + 1.0 / self.camera_hz
             self._publish_cameras()
-        if t + 1e-9 >= self._next_obj:
+        if not self.lockstep and t + 1e-9 >= self._next_obj:  # lockstep: once per tick
             self._next_obj = t + 1.0 / self.objects_hz
             self._publish_objects()
         if t + 1e-9 >= self._next_status:

@@ -4,6 +4,9 @@ Wiring only; the work is :class:`hato_teleop.arm_control.ArmTeleop`. A command i
 soon as a controller pose arrives (so the arm reacts within a millisecond of the sample), and a
 timer at ``rate_hz`` re-sends the held command whenever no sample came in a period, so drivers
 always see a steady stream. Nothing is sent without a fresh measurement of the arm (watchdog).
+With ``lockstep:=true`` (the sim bridge's lockstep clock) it answers every sim tick instead: once
+it holds the tick's joint state and controller pose and input it publishes one command stamped
+with the tick (an empty JointState when it has nothing to command).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import math
 
 import numpy as np
 
-from hato import graph, rig, topics
+from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_teleop.arm_control import MODES, ArmTeleop
@@ -57,6 +60,13 @@ class ArmIKController(Node):
             description="no joint state for this long (s) -> stop commanding")).value)
         self.input_timeout = float(self.declare_parameter("input_timeout", 0.25, d(
             description="no controller sample for this long (s) -> hold")).value)
+        self.lockstep = bool(self.declare_parameter("lockstep", False, d(
+            description="answer each tick of the sim bridge's lockstep clock (one command "
+                        "stamped with the tick) instead of commanding on samples and a timer"
+                        )).value)
+        if self.lockstep and mode == "eef":
+            raise ValueError("parameter lockstep needs mode ik or delta (joint commands answer "
+                             "the sim's ticks)")
         if len(qrot) != 9:
             raise ValueError(f"parameter quest_rotation needs 9 values, got {len(qrot)}")
         if not (math.isfinite(rate) and rate > 0):
@@ -79,12 +89,35 @@ class ArmIKController(Node):
         else:
             name = topics.arm_joint_command(side)
             self.pub = self.create_publisher(JointState, name, graph.topic_qos(name))
-        for topic, typ, cb in ((topics.arm_joint_states(side), JointState, self.on_state),
-                               (topics.quest_pose(side), PoseStamped, self.on_pose),
-                               (topics.quest_input(side), ControllerInput, self.on_input)):
-            self.create_subscription(typ, topic, cb, graph.topic_qos(topic))
-        self.create_timer(self.period, self.tick)
+        inputs = ((topics.arm_joint_states(side), JointState, self.on_state),
+                  (topics.quest_pose(side), PoseStamped, self.on_pose),
+                  (topics.quest_input(side), ControllerInput, self.on_input))
+        self.gate = lockstep.TickGate([t for t, _, _ in inputs], self._lockstep_tick,
+                                      self._lockstep_repeat)
+        self._answer = None
+        for topic, typ, cb in inputs:
+            self.create_subscription(typ, topic, self._fed(topic, cb), graph.topic_qos(topic))
+        if not self.lockstep:
+            self.create_timer(self.period, self.tick)
         self.get_logger().info(f"{side} arm, mode {mode}, {rate:.0f} Hz, scale {scale}")
+
+    def _fed(self, topic: str, callback):
+        def on_msg(msg) -> None:
+            callback(msg)
+            if self.lockstep:
+                self.gate.feed(topic, lockstep.stamp_ns(msg))
+        return on_msg
+
+    def _lockstep_tick(self, t_ns: int) -> None:
+        stamp = convert.ns_to_stamp(t_ns)
+        self.t_state = self.t_pose = t_ns * 1e-9  # the tick's inputs are fresh by definition
+        if not self.control(t_ns * 1e-9, stamp):
+            self._answer = convert.joint_state([], [], stamp=stamp)
+            self.pub.publish(self._answer)
+
+    def _lockstep_repeat(self, t_ns: int) -> None:
+        if self._answer is not None:
+            self.pub.publish(self._answer)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -121,30 +154,37 @@ class ArmIKController(Node):
             self._warn_once(f"controller pose rejected: {e}")
             return
         self.t_pose = self._now()
-        self.control(self.t_pose)
+        if not self.lockstep:
+            self.control(self.t_pose)
 
     def tick(self) -> None:
         now = self._now()
         if now - self.t_cmd >= 0.9 * self.period:
             self.control(now)
 
-    def control(self, now: float) -> None:
+    def control(self, now: float, stamp=None) -> bool:
+        """Compute and publish one command; False when there was nothing to send."""
         if self.q_meas is None or now - self.t_state > self.state_timeout:
             self._warn_once(f"no {self.side} arm joint state: not commanding")
-            return
+            return False
         pose = self.pose if now - self.t_pose <= self.input_timeout else None
         trig = self.trigger if pose is not None else 0.0
         # The step's velocity limit uses the real time since the last command.
         self.core.dt = min(max(now - self.t_cmd, 1e-3), self.period)
         r = self.core.step(pose, trig, self.q_meas)
-        stamp = self.get_clock().now().to_msg()
+        stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        sent = False
         if self.mode == "eef":
             if r.eef_target is not None:
                 self.pub_eef.publish(convert.pose_stamped(r.eef_target, f"{self.side}_base",
                                                           stamp))
+                sent = True
         elif r.q_command is not None:
-            self.pub.publish(convert.joint_state(self.names, r.q_command, stamp=stamp))
+            self._answer = convert.joint_state(self.names, r.q_command, stamp=stamp)
+            self.pub.publish(self._answer)
+            sent = True
         self.t_cmd = now
+        return sent
 
 
 def main(args=None):

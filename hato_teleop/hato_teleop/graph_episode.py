@@ -12,7 +12,9 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from hato import roles, topics
 
@@ -26,12 +28,15 @@ class GraphEpisode:
     sim_time: float  # seconds of simulated episode time seen
     wall_time: float
     status_messages: int
+    # arm joint positions seen, by state stamp (ns): left 6 then right 6 (with joints=True)
+    joints: dict[int, np.ndarray] = field(default_factory=dict)
 
 
-def node_commands(task: str, seed: int, real_time: bool = False) -> list[tuple[str, list[str]]]:
+def node_commands(task: str, seed: int, real_time: bool = False, clock: str = "",
+                  init: str = "default") -> list[tuple[str, list[str]]]:
     """(name, argv) of every node of the scripted teleop role."""
-    opts = roles.RoleOptions(driver="sim", task=task, seed=seed, source="scripted",
-                             real_time=real_time, cameras=False)
+    opts = roles.RoleOptions(driver="sim", task=task, seed=seed, init=init, source="scripted",
+                             real_time=real_time, clock=clock, cameras=False)
     out = []
     for spec in roles.build("teleop", opts):  # cameras off: the operator needs no images
         out.append((spec.name, spec.command(sys.executable)))
@@ -39,8 +44,10 @@ def node_commands(task: str, seed: int, real_time: bool = False) -> list[tuple[s
 
 
 def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 240.0,
-        real_time: bool = False, log_dir: str | None = None) -> GraphEpisode:
-    """Run one episode; the processes are always stopped before this returns."""
+        real_time: bool = False, log_dir: str | None = None, clock: str = "",
+        init: str = "default", joints: bool = False) -> GraphEpisode:
+    """Run one episode; the processes are always stopped before this returns. ``joints`` keeps
+    the arm joint positions the sim published (for comparing runs)."""
     from hato import graph
     from hato.graph.msgs import get_message
 
@@ -50,11 +57,12 @@ def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 
     procs: list[subprocess.Popen] = []
     logs = []
     state = {"success": False, "pickup": False, "elapsed": 0.0, "n": 0}
+    halves: dict[int, dict[str, np.ndarray]] = {}
     t0 = time.monotonic()
     node = None
     started_here = not graph.ok()
     try:
-        for name, cmd in node_commands(task, seed, real_time):
+        for name, cmd in node_commands(task, seed, real_time, clock, init):
             out = subprocess.DEVNULL
             if log_dir:
                 out = open(os.path.join(log_dir, f"{name}.log"), "w")  # noqa: SIM115
@@ -74,6 +82,16 @@ def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 
 
         node.create_subscription(TaskStatus, topics.SIM_TASK_STATUS, on_status,
                                  graph.topic_qos(topics.SIM_TASK_STATUS))
+        if joints:
+            from hato import lockstep
+
+            def on_joints(side: str, msg) -> None:
+                halves.setdefault(lockstep.stamp_ns(msg), {})[side] = np.array(msg.position)
+
+            for side in ("left", "right"):
+                node.create_subscription(
+                    get_message("sensor_msgs/msg/JointState"), topics.arm_joint_states(side),
+                    lambda m, s=side: on_joints(s, m), graph.topic_qos(topics.arm_joint_states(side)))
         ex = graph.executors.SingleThreadedExecutor()
         ex.add_node(node)
         while time.monotonic() - t0 < wall_timeout:
@@ -100,5 +118,7 @@ def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 
             node.destroy_node()
         if started_here and graph.ok():
             graph.shutdown()
+    seen = {t: np.concatenate([h["left"], h["right"]]) for t, h in sorted(halves.items())
+            if len(h) == 2} if joints else {}
     return GraphEpisode(task, seed, state["success"], state["pickup"], state["elapsed"],
-                        time.monotonic() - t0, state["n"])
+                        time.monotonic() - t0, state["n"], seen)

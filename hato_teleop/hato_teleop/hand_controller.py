@@ -3,7 +3,9 @@
 Wiring only; the mapping is :class:`hato_teleop.hand_mapping.HandMapper`. A timer at ``rate_hz``
 maps the newest controller input (the relative thumb mapping integrates once per tick), limits
 the change per tick (``max_step``, the authors' +-0.1 guard) and publishes. Without a fresh input
-the last command is held and nothing integrates.
+the last command is held and nothing integrates. With ``lockstep:=true`` (the sim bridge's
+lockstep clock) it answers every sim tick with a command stamped with it, once it holds the
+tick's controller input; the mapping still integrates at ``rate_hz`` of simulated time.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import math
 
 import numpy as np
 
-from hato import graph, rig, topics
+from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_teleop.hand_mapping import MAPPINGS, HandMapper
@@ -42,6 +44,9 @@ class HandController(Node):
             description="largest change of a normalised command per tick")).value)
         self.input_timeout = float(self.declare_parameter("input_timeout", 0.25, d(
             description="no controller input for this long (s) -> hold")).value)
+        self.lockstep = bool(self.declare_parameter("lockstep", False, d(
+            description="answer each tick of the sim bridge's lockstep clock (one command "
+                        "stamped with the tick) instead of publishing on a timer")).value)
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"parameter rate_hz must be positive, got {rate}")
         if not (math.isfinite(self.max_step) and self.max_step > 0):
@@ -57,7 +62,12 @@ class HandController(Node):
         self.pub = self.create_publisher(JointState, name, graph.topic_qos(name))
         name = topics.quest_input(side)
         self.create_subscription(ControllerInput, name, self.on_input, graph.topic_qos(name))
-        self.create_timer(1.0 / rate, self.tick)
+        self.period = 1.0 / rate
+        self.gate = lockstep.TickGate([name], self._lockstep_tick, self._lockstep_repeat)
+        self._next_ns = -1
+        self._answer = None
+        if not self.lockstep:
+            self.create_timer(self.period, self.tick)
         self.get_logger().info(f"{side} hand, {mapping} thumb, grip range {grip_range} deg")
 
     def _now(self) -> float:
@@ -72,15 +82,36 @@ class HandController(Node):
             return
         self.last_input = (grip, stick)
         self.t_input = self._now()
+        if self.lockstep:
+            self.t_input = lockstep.stamp_ns(msg) * 1e-9
+            self.gate.feed(topics.quest_input(self.side), lockstep.stamp_ns(msg))
 
-    def tick(self) -> None:
-        if self.last_input is not None and self._now() - self.t_input <= self.input_timeout:
+    def _integrate(self, now: float) -> None:
+        if self.last_input is not None and now - self.t_input <= self.input_timeout:
             grip, stick = self.last_input
             target = self.mapper.command(grip, stick)
             self.cmd = self.cmd + np.clip(target - self.cmd, -self.max_step, self.max_step)
-        deg = self.mapper.to_degrees(self.cmd)
-        self.pub.publish(convert.joint_state(self.names, np.deg2rad(deg),
-                                             stamp=self.get_clock().now().to_msg()))
+
+    def _command(self, stamp):
+        return convert.joint_state(self.names, np.deg2rad(self.mapper.to_degrees(self.cmd)),
+                                   stamp=stamp)
+
+    def tick(self) -> None:
+        self._integrate(self._now())
+        self.pub.publish(self._command(self.get_clock().now().to_msg()))
+
+    def _lockstep_tick(self, t_ns: int) -> None:
+        period_ns = int(round(self.period * 1e9))
+        if t_ns >= self._next_ns:  # the mapping integrates at rate_hz of simulated time
+            on_time = 0 <= t_ns - self._next_ns < period_ns
+            self._next_ns = (self._next_ns if on_time else t_ns) + period_ns
+            self._integrate(t_ns * 1e-9)
+        self._answer = self._command(convert.ns_to_stamp(t_ns))
+        self.pub.publish(self._answer)
+
+    def _lockstep_repeat(self, t_ns: int) -> None:
+        if self._answer is not None:
+            self.pub.publish(self._answer)
 
 
 def main(args=None):

@@ -5,7 +5,9 @@
   from a fast timer; malformed lines are counted and skipped, a lost device is retried.
 - ``scripted``: a scripted operator for a sim task. It watches the privileged sim state
   (/sim/objects, arm and hand states) and moves virtual controllers the way a person would;
-  everything downstream is the same path as real teleop.
+  everything downstream is the same path as real teleop. With ``lockstep:=true`` (the sim
+  bridge's lockstep clock) it answers every sim tick instead of running a timer: once it holds
+  the tick's state and objects it steps the operator and publishes a frame stamped with the tick.
 - ``replay``: the controller stream of a recorded bag, at its recorded timing.
 
 Publishes topics.quest_pose(side) (PoseStamped, headset frame) and topics.quest_input(side).
@@ -19,7 +21,7 @@ from collections import deque
 
 import numpy as np
 
-from hato import graph, rig, topics
+from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_teleop.messages import controller_input_msg, controller_pose_msg
@@ -113,11 +115,19 @@ class QuestReader(Node):
             description="sim task the scripted operator performs")).value
         seed = int(self.declare_parameter("seed", 0, d(
             description="seed of the operator's variation (timing, path)")).value)
+        self.lockstep = bool(self.declare_parameter("lockstep", False, d(
+            description="answer each tick of the sim bridge's lockstep clock instead of "
+                        "publishing on a timer")).value)
         self.operator = make_operator(task, seed)
         self.obs = OperatorObservation()
         self.period = 1.0 / rate
         self._episode = None
         self._phase = ""
+        self._last_frame: QuestFrame | None = None
+        self._pending: int | None = None  # lockstep: a tick that came before the task status
+        keys = [topics.SIM_OBJECTS] + [t(s) for s in rig.SIDES for t in (
+            topics.arm_eef_pose, topics.arm_joint_states, topics.hand_joint_states)]
+        self.gate = lockstep.TickGate(keys, self._lockstep_tick, self._lockstep_repeat)
         q = graph.topic_qos
         self.create_subscription(TFMessage, topics.SIM_OBJECTS, self._on_objects,
                                  q(topics.SIM_OBJECTS))
@@ -132,8 +142,10 @@ class QuestReader(Node):
             self.create_subscription(JointState, topics.hand_joint_states(s),
                                      lambda m, s=s: self._on_hand(s, m),
                                      q(topics.hand_joint_states(s)))
-        self.create_timer(self.period, self._scripted_tick)
-        self.get_logger().info(f"scripted operator for {task}, seed {seed}")
+        if not self.lockstep:
+            self.create_timer(self.period, self._scripted_tick)
+        self.get_logger().info(f"scripted operator for {task}, seed {seed}"
+                               f"{', lockstep' if self.lockstep else ''}")
 
     def _on_objects(self, msg) -> None:
         for tr in msg.transforms:
@@ -142,6 +154,11 @@ class QuestReader(Node):
             v = tr.transform.translation
             t[:3, 3] = [v.x, v.y, v.z]
             self.obs.objects[tr.child_frame_id] = t
+        self._fed(topics.SIM_OBJECTS, msg.transforms[0] if msg.transforms else None)
+
+    def _fed(self, key: str, msg) -> None:
+        if self.lockstep and msg is not None:
+            self.gate.feed(key, lockstep.stamp_ns(msg))
 
     def _on_status(self, msg) -> None:
         self.obs.task = msg.task
@@ -153,15 +170,36 @@ class QuestReader(Node):
                 self.operator.reset(msg.task, int(msg.seed))
             except ValueError as e:
                 self.get_logger().error(f"scripted operator cannot do this episode: {e}")
+        if self._pending is not None:
+            t, self._pending = self._pending, None
+            self._lockstep_tick(t)
 
     def _on_eef(self, side: str, msg) -> None:
         self.obs.eef[side] = convert.pose_to_matrix(msg)
+        self._fed(topics.arm_eef_pose(side), msg)
 
     def _on_arm(self, side: str, msg) -> None:
         self.obs.arm_q[side] = convert.joint_positions(msg, rig.arm_joint_names(side))
+        self._fed(topics.arm_joint_states(side), msg)
 
     def _on_hand(self, side: str, msg) -> None:
         self.obs.hand_q[side] = convert.joint_positions(msg, rig.hand_joint_names(side))
+        self._fed(topics.hand_joint_states(side), msg)
+
+    def _lockstep_tick(self, t_ns: int) -> None:
+        """Every input of the tick is in: step the operator on it, answer with a frame."""
+        if self._episode is None:  # the episode starts with its status: answer once it is in
+            self._pending = t_ns
+            return
+        self.obs.t = t_ns * 1e-9
+        frame = self.operator.step(self.obs) if self.obs.ready() else self.operator.frame()
+        frame.stamp_ns = t_ns
+        self._last_frame = frame
+        self.publish_frame(frame)
+
+    def _lockstep_repeat(self, t_ns: int) -> None:
+        if self._last_frame is not None:
+            self.publish_frame(self._last_frame)
 
     def _scripted_tick(self) -> None:
         now = self.get_clock().now()

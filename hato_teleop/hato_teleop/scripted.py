@@ -330,7 +330,11 @@ class ScriptedOperator:
         for a in self.arms.values():
             self._thumb(a, obs)
 
-    def _frame(self, obs: OperatorObservation) -> QuestFrame:
+    def frame(self) -> QuestFrame:
+        """The controllers as they are now, without a step (nothing seen yet)."""
+        return self._frame(None)
+
+    def _frame(self, obs: OperatorObservation | None) -> QuestFrame:
         f = QuestFrame()
         for side, a in self.arms.items():
             f.controllers[side] = ControllerState(

@@ -47,6 +47,7 @@ class RoleOptions:
     init: str = "default"
     source: str = "scripted"  # quest_reader source: oculus | scripted | replay
     real_time: bool = True
+    clock: str = ""  # sim clock: real_time | fast | lockstep; empty: from real_time
     cameras: bool = True
     record: bool = False
     output_dir: str = "data/bags"
@@ -62,7 +63,8 @@ def rig_nodes(o: RoleOptions) -> list[NodeSpec]:
     if o.driver == "sim":
         return [NodeSpec("sim_bridge", "hato_sim.sim_bridge",
                          {"task": o.task, "seed": o.seed, "init": o.init,
-                          "real_time": o.real_time, "cameras": o.cameras})]
+                          "real_time": o.real_time, "cameras": o.cameras,
+                          **({"clock": o.clock} if o.clock else {})})]
     if o.driver == "hw":
         nodes = []
         for side in SIDES:
@@ -75,22 +77,38 @@ def rig_nodes(o: RoleOptions) -> list[NodeSpec]:
     raise ValueError(f"driver must be one of {DRIVERS}, got {o.driver!r}")
 
 
+def clock_of(o: RoleOptions) -> str:
+    """The sim clock a role runs on (real_time on hardware)."""
+    if o.driver != "sim":
+        return "real_time"
+    return o.clock or ("real_time" if o.real_time else "fast")
+
+
 def _time(o: RoleOptions) -> dict[str, Any]:
-    """Nodes follow the simulation's /clock when it runs faster than real time."""
-    return {"use_sim_time": True} if o.driver == "sim" and not o.real_time else {}
+    """Nodes follow the simulation's /clock when it is not locked to the wall clock."""
+    return {"use_sim_time": True} if clock_of(o) != "real_time" else {}
+
+
+def _lockstep(o: RoleOptions) -> dict[str, Any]:
+    """Controllers answer every tick of the lockstep clock."""
+    return {"lockstep": True} if clock_of(o) == "lockstep" else {}
 
 
 def teleop_nodes(o: RoleOptions) -> list[NodeSpec]:
     if o.source == "scripted" and o.driver != "sim":
         raise ValueError("the scripted operator reads the simulation's object poses: use it with "
                          "driver 'sim' (on hardware use source 'oculus' or 'replay')")
+    if clock_of(o) == "lockstep" and o.source != "scripted":
+        raise ValueError("the lockstep clock needs the scripted source (a person or a replay "
+                         "cannot wait for the simulation)")
     nodes = [NodeSpec("quest_reader", "hato_teleop.quest_reader",
-                      {"source": o.source, "task": o.task, "seed": o.seed, **_time(o)})]
+                      {"source": o.source, "task": o.task, "seed": o.seed, **_time(o),
+                       **_lockstep(o)})]
     for side in SIDES:
         nodes.append(NodeSpec(f"{side}_arm_ik_controller", "hato_teleop.arm_ik_controller",
-                              {"side": side, **_time(o)}))
+                              {"side": side, **_time(o), **_lockstep(o)}))
         nodes.append(NodeSpec(f"{side}_hand_controller", "hato_teleop.hand_controller",
-                              {"side": side, **_time(o)}))
+                              {"side": side, **_time(o), **_lockstep(o)}))
     return nodes
 
 

@@ -19,12 +19,17 @@ from hato import topics
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking"])
-def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tmp_path, task):
+@pytest.mark.parametrize("task,init", [("slippery_handover", "default"),
+                                       ("block_stacking", "default"),
+                                       ("block_stacking", "rare")])
+def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tmp_path, task,
+                                                                 init):
     from hato_teleop.graph_episode import run
 
-    # Seed 0 of each task here; bench/teleop_scripted.py runs 20 seeds per task the same way.
-    ep = run(task, 0, max_sim_time=22.0, wall_timeout=150.0, log_dir=str(tmp_path))
+    # Seed 0 of each task here, on the lockstep clock (the same episode however busy the machine
+    # is); bench/teleop_scripted.py runs 20 seeds per task the same way.
+    ep = run(task, 0, max_sim_time=22.0, wall_timeout=150.0, log_dir=str(tmp_path),
+             clock="lockstep", init=init)
     logs = {p.name: p.read_text()[-800:] for p in tmp_path.iterdir()}
     assert ep.status_messages > 0, logs
     assert ep.pickup, logs

@@ -26,7 +26,7 @@ def _options(args: argparse.Namespace) -> roles.RoleOptions:
     return roles.RoleOptions(
         driver=args.driver, task=args.task, seed=args.seed, init=args.init,
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
-        real_time=not args.fast, cameras=not args.no_cameras, record=args.record,
+        real_time=not args.fast, clock=args.clock, cameras=not args.no_cameras, record=args.record,
         output_dir=args.output_dir,
     )
 
@@ -185,6 +185,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--output-dir", default="data/bags", help="where the recorder writes bags")
     p.add_argument("--fast", action="store_true",
                    help="run the simulation as fast as possible (nodes follow /clock)")
+    p.add_argument("--clock", choices=["real_time", "fast", "lockstep"], default="",
+                   help="the simulation's clock (overrides --fast): lockstep advances one "
+                        "control tick once every controller answered the last (deterministic)")
     p.add_argument("--no-cameras", action="store_true", help="do not render sim cameras")
     p.add_argument("--params-file", help="a ROS 2 params file passed to every node")
     p.add_argument("-p", "--param", action="append", metavar="[NODE:]NAME:=VALUE",
