@@ -180,11 +180,13 @@ class Recorder:
             raise ValueError(f"unknown recorder action {action!r}")
 
     # --- episode control -------------------------------------------------------------------
-    def _episode_name(self, task: str) -> str:
+    def _episode_name(self, task: str, seed: int | None = None) -> str:
         self._counter += 1
-        # Wall time for names (the node clock may be simulated time starting at zero).
+        # Wall time for names (the node clock may be simulated time starting at zero); the seed
+        # too when there is one, so parallel recorders sharing a folder never pick one name.
         stamp = time.strftime("%Y%m%d_%H%M%S", time.localtime())
-        base = f"{task or 'episode'}_{stamp}"
+        seeded = "" if seed is None else f"_seed{seed:05d}"
+        base = f"{task or 'episode'}{seeded}_{stamp}"
         name = base
         k = 1
         while (self.output_dir / name).exists():
@@ -200,10 +202,13 @@ class Recorder:
                 return False
             st = self.task_status
             task = str((extra or {}).get("task") or st.get("task", ""))
+            seed = int(st["seed"]) if "seed" in st and st.get("task") else None
+            if (extra or {}).get("seed") is not None:
+                seed = int(extra["seed"])
             meta = EpisodeMetadata(
-                name=self._episode_name(task),
+                name=self._episode_name(task, seed),
                 task=task,
-                seed=int(st["seed"]) if "seed" in st and st.get("task") else None,
+                seed=seed,
                 init=str(st.get("init", "")),
                 operator=str((extra or {}).get("operator") or self.operator),
                 start_time_ns=self.clock_ns(),
