@@ -1,8 +1,10 @@
 """MJCF of the whole simulated rig: table, two UR5e arms with Ability Hands, cameras, task objects.
 
 Arms and hands come from hato.robot (the same text pinocchio parses for IK); mounting comes from
-hato.rig. Collision bits: robot geoms (contype 2, conaffinity 1) touch the world and objects but
-not each other, which keeps contact detection cheap; world and object geoms use 1/3.
+hato.rig. Collision bits: robot geoms (contype 2, conaffinity 1) touch the world and objects;
+world and object geoms use 1/3. On top of that each hand touches the other hand and the other arm
+(set_robot_collisions); arm-to-arm and a hand with its own arm stay off, which keeps contact
+detection cheap.
 """
 
 from __future__ import annotations
@@ -187,4 +189,41 @@ def build_mjcf(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
 
 def build_model(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
                 camera_width: int = rig.CAMERA_WIDTH) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(build_mjcf(task, camera_height, camera_width))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(task, camera_height, camera_width))
+    set_robot_collisions(m, True)
+    return m
+
+
+# Collision bits between robot parts, on top of hato.robot's (robot geoms: contype 2,
+# conaffinity 1, so they touch the world and objects only). Each hand and each arm gets a bit of
+# its own; a hand's conaffinity takes the other hand's and the other arm's bits. A hand never
+# collides with itself or its own arm (they meet at the mount), nor the arms with each other.
+_PART_BIT = {"left_hand": 4, "right_hand": 8, "left_arm": 16, "right_arm": 32}
+_HITS = {"left_hand": ("right_hand", "right_arm"), "right_hand": ("left_hand", "left_arm"),
+         "left_arm": (), "right_arm": ()}
+
+
+def robot_part(m: mujoco.MjModel, body: int) -> str | None:
+    """Which robot part (``{side}_hand`` or ``{side}_arm``) a body belongs to, if any."""
+    names = []
+    while body > 0:
+        names.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or "")
+        body = int(m.body_parentid[body])
+    for side in rig.SIDES:
+        if f"{side}_hand" in names:
+            return f"{side}_hand"
+        if f"{side}_mount" in names:
+            return f"{side}_arm"
+    return None
+
+
+def set_robot_collisions(m: mujoco.MjModel, enabled: bool) -> None:
+    """Let the hands touch each other and the other arm (``enabled``), or no robot part touch
+    another (hato.robot's bits alone)."""
+    for g in range(m.ngeom):
+        part = robot_part(m, int(m.geom_bodyid[g]))
+        if part is None or not int(m.geom_contype[g]) & ur5e.ROBOT_CONTYPE:
+            continue  # not a colliding robot geom (visual-only geoms stay so)
+        m.geom_contype[g] = ur5e.ROBOT_CONTYPE | (_PART_BIT[part] if enabled else 0)
+        m.geom_conaffinity[g] = ur5e.ROBOT_CONAFFINITY | (
+            sum(_PART_BIT[o] for o in _HITS[part]) if enabled else 0)

@@ -227,3 +227,44 @@ def test_sim_view_writes_colour_and_depth_pngs_of_every_camera(tmp_path):
     assert img.shape == (96, 128, 3) and img.std() > 10
     bad = parser.parse_args(["sim", "view", "--task", "juggling", "--out", str(tmp_path)])
     assert bad.func(bad) == 2
+
+
+def test_hands_collide_with_each_other_and_the_other_arm_only():
+    import mujoco
+    from hato_sim.sim import Sim
+
+    from hato_sim import scene
+
+    sim = Sim("block_stacking", 0, camera_height=48, camera_width=64)
+    try:
+        m = sim.model
+
+        def collide(g1: int, g2: int) -> bool:
+            return bool(m.geom_contype[g1] & m.geom_conaffinity[g2]
+                        or m.geom_contype[g2] & m.geom_conaffinity[g1])
+
+        parts: dict[str, list[int]] = {}
+        for g in range(m.ngeom):
+            p = scene.robot_part(m, int(m.geom_bodyid[g]))
+            if p is not None and m.geom_contype[g]:
+                parts.setdefault(p, []).append(g)
+        assert set(parts) == {"left_hand", "right_hand", "left_arm", "right_arm"}
+
+        def any_pair(a: str, b: str) -> bool:
+            return any(collide(x, y) for x in parts[a] for y in parts[b] if x != y)
+
+        assert any_pair("left_hand", "right_hand")
+        assert any_pair("left_hand", "right_arm") and any_pair("right_hand", "left_arm")
+        for a, b in (("left_hand", "left_hand"), ("left_hand", "left_arm"),
+                     ("right_hand", "right_arm"), ("left_arm", "right_arm")):
+            assert not any_pair(a, b), (a, b)
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
+        red = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "red_block_geom")
+        for p in parts.values():  # every robot part still touches the world and the objects
+            assert all(collide(g, table) and collide(g, red) for g in p)
+        # at the reset poses the hands are apart
+        sim.reset("block_stacking", 0)
+        sim.step(10)
+        assert frozenset(("left_hand", "right_hand")) not in sim.contacts()
+    finally:
+        sim.close()
