@@ -1,8 +1,10 @@
 """MJCF of the whole simulated rig: table, two UR5e arms with Ability Hands, cameras, task objects.
 
 Arms and hands come from hato.robot (the same text pinocchio parses for IK); mounting comes from
-hato.rig. Collision bits: robot geoms (contype 2, conaffinity 1) touch the world and objects but
-not each other, which keeps contact detection cheap; world and object geoms use 1/3.
+hato.rig. Collision bits: robot geoms (contype 2, conaffinity 1) touch the world and objects;
+world and object geoms use 1/3. On top of that each hand touches the other hand and the other arm
+(set_robot_collisions); arm-to-arm and a hand with its own arm stay off, which keeps contact
+detection cheap.
 """
 
 from __future__ import annotations
@@ -23,11 +25,6 @@ TIMESTEP = 0.002  # 500 Hz, the UR5e servo rate
 # tracks the command stream's own velocity (a servoJ-like feed-forward).
 ARM_KP = np.array([3000.0, 3000.0, 2000.0, 500.0, 500.0, 400.0])
 ARM_KV = np.array([110.0, 110.0, 70.0, 14.0, 14.0, 10.0])
-
-# Hand mounting on the flange: the palm normal (+y of the hand) is the flange's +y on the left arm
-# and its +x on the right one, which puts both palms down at the authors' reset poses.
-HAND_MOUNT_QUAT = {"left": "1 0 0 0", "right": "0.70710678 0 0 -0.70710678"}
-
 
 def _fmt(v) -> str:
     return " ".join(repr(float(x)) for x in np.ravel(v))
@@ -57,17 +54,18 @@ def wrist_camera(side: str) -> str:
 
 
 def base_pose(side: str) -> np.ndarray:
-    """4x4 pose of an arm base in the world frame."""
-    yaw = rig.ARM_BASE_YAW[side]
-    T = np.eye(4)
-    c, s = math.cos(yaw), math.sin(yaw)
-    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    T[:3, 3] = rig.ARM_BASE_XYZ[side]
-    return T
+    """4x4 pose of an arm base in the world frame (hato.rig.arm_base_pose)."""
+    return rig.arm_base_pose(side)
+
+
+def hand_mount_quat(side: str) -> str:
+    """MJCF quaternion of the hand on the flange, from hato.rig.hand_mount."""
+    yaw = rig.HAND_MOUNT_YAW[side]
+    return _fmt(yaw_quat(yaw))
 
 
 def _arm(side: str) -> str:
-    hand = ability_hand.hand_mjcf_body(side, quat=HAND_MOUNT_QUAT[side], extra=wrist_camera(side))
+    hand = ability_hand.hand_mjcf_body(side, quat=hand_mount_quat(side), extra=wrist_camera(side))
     body = ur5e.arm_mjcf_body(side, tool_children=hand, gravcomp=True)
     pos = rig.ARM_BASE_XYZ[side]
     return (f'<body name="{side}_mount" pos="{_fmt(pos)}" '
@@ -191,4 +189,41 @@ def build_mjcf(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
 
 def build_model(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
                 camera_width: int = rig.CAMERA_WIDTH) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(build_mjcf(task, camera_height, camera_width))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(task, camera_height, camera_width))
+    set_robot_collisions(m, True)
+    return m
+
+
+# Collision bits between robot parts, on top of hato.robot's (robot geoms: contype 2,
+# conaffinity 1, so they touch the world and objects only). Each hand and each arm gets a bit of
+# its own; a hand's conaffinity takes the other hand's and the other arm's bits. A hand never
+# collides with itself or its own arm (they meet at the mount), nor the arms with each other.
+_PART_BIT = {"left_hand": 4, "right_hand": 8, "left_arm": 16, "right_arm": 32}
+_HITS = {"left_hand": ("right_hand", "right_arm"), "right_hand": ("left_hand", "left_arm"),
+         "left_arm": (), "right_arm": ()}
+
+
+def robot_part(m: mujoco.MjModel, body: int) -> str | None:
+    """Which robot part (``{side}_hand`` or ``{side}_arm``) a body belongs to, if any."""
+    names = []
+    while body > 0:
+        names.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or "")
+        body = int(m.body_parentid[body])
+    for side in rig.SIDES:
+        if f"{side}_hand" in names:
+            return f"{side}_hand"
+        if f"{side}_mount" in names:
+            return f"{side}_arm"
+    return None
+
+
+def set_robot_collisions(m: mujoco.MjModel, enabled: bool) -> None:
+    """Let the hands touch each other and the other arm (``enabled``), or no robot part touch
+    another (hato.robot's bits alone)."""
+    for g in range(m.ngeom):
+        part = robot_part(m, int(m.geom_bodyid[g]))
+        if part is None or not int(m.geom_contype[g]) & ur5e.ROBOT_CONTYPE:
+            continue  # not a colliding robot geom (visual-only geoms stay so)
+        m.geom_contype[g] = ur5e.ROBOT_CONTYPE | (_PART_BIT[part] if enabled else 0)
+        m.geom_conaffinity[g] = ur5e.ROBOT_CONAFFINITY | (
+            sum(_PART_BIT[o] for o in _HITS[part]) if enabled else 0)
