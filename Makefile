@@ -25,8 +25,10 @@ $(STAMP): pyproject.toml scripts/install_system_deps.sh
 	$(PY) -m pip install --quiet -e '.[dev]'
 	@touch $(STAMP)
 
+# make demo [TASK=block_stacking] [FULL=1]: demonstrate, learn, deploy, evaluate (hato demo --help)
+TASK ?= slippery_handover
 demo: $(STAMP)
-	$(VENV)/bin/hato demo
+	$(VENV)/bin/hato demo --task $(TASK) $(if $(FULL),--full,)
 
 test: $(STAMP)
 	$(PY) -m pytest -q tests
