@@ -1,0 +1,1 @@
+"""rosidl_runtime_py (the parts hato uses)."""
