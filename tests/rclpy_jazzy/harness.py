@@ -95,6 +95,79 @@ def run_role(role: str, options: dict) -> list[dict]:
     return reports
 
 
+# Extra runs for the inventory: programs whose parameters depend on one of their own parameters.
+VARIANTS = {"hato_teleop.quest_reader": [{"source": "oculus"}, {"source": "scripted"},
+                                         {"source": "replay"}]}
+
+
+def inventory() -> dict:
+    """Every node of every role (both drivers) built once on the stand-in, briefly spun: for each
+    role its nodes with their topics, and for each program the parameters it declares. Hardware
+    drivers run on their test doubles. A program that stops during construction (a missing
+    device, no checkpoint) still reports what it declared before it stopped."""
+    activate()
+    from rclpy import _standin
+
+    from hato import roles
+
+    _standin.SPIN_S, _standin.MIN_TIMER_CALLS = 0.0, 1
+    factories_file = Path(__file__).resolve().parent / "hw_factories.py"
+    sys.path.insert(0, str(factories_file.parent))
+    import hw_factories
+
+    built: dict[tuple, dict] = {}
+
+    def node_run(spec, extra: dict | None = None) -> dict:
+        params = {**spec.params, **(extra or {})}
+        key = (spec.module, spec.name, json.dumps(params, sort_keys=True, default=str))
+        if key not in built:
+            variant = roles.NodeSpec(spec.name, spec.module, params)
+            args = variant.command(sys.executable)[3:]
+            func = hw_factories.FACTORIES.get(spec.module)
+            built[key] = run(spec.module, args, f"{factories_file}:{func}" if func else None)
+        return built[key]
+
+    role_graphs: dict[str, list] = {}
+    for role in roles.ROLES:
+        for driver in roles.DRIVERS:
+            options = roles.RoleOptions(driver=driver,
+                                        source="scripted" if driver == "sim" else "oculus")
+            try:
+                specs = roles.build(role, options)
+            except ValueError:
+                continue
+            nodes = []
+            for spec in specs:
+                report = node_run(spec)
+                node = report["nodes"][0] if report["nodes"] else {"parameters": [],
+                                                                   "publishers": [],
+                                                                   "subscriptions": []}
+                nodes.append({"name": spec.name, "module": spec.module,
+                              "publishers": sorted({p["topic"] for p in node["publishers"]}),
+                              "subscriptions": sorted({s["topic"] for s in node["subscriptions"]})})
+            role_graphs[f"{role}:{driver}"] = nodes
+    programs: dict[str, list] = {}
+    for (module, _name, params), report in list(built.items()):
+        programs.setdefault(module, []).append({"params": json.loads(params), "report": report})
+    for module, variants in VARIANTS.items():
+        spec = next((roles.NodeSpec(f"{module.rsplit('.', 1)[1]}", module, {})
+                     for _ in [0]), None)
+        for extra in variants:
+            report = node_run(spec, extra)
+            programs.setdefault(module, []).append({"params": extra, "report": report})
+    parameters = {}
+    for module, runs in programs.items():
+        rows: dict[str, dict] = {}
+        for r in runs:
+            for node in r["report"]["nodes"][:1]:
+                for p in node["parameters"]:
+                    row = rows.setdefault(p["name"], {**p, "when": []})
+                    row["when"].append(r["params"])
+        parameters[module] = {"rows": list(rows.values()), "runs": [r["params"] for r in runs]}
+    return {"roles": role_graphs, "parameters": parameters,
+            "descriptions": {name: doc for name, (_f, doc) in roles.ROLES.items()}}
+
+
 def run_graph(role: str, options: dict, seconds: float) -> dict:
     """All nodes of a role in this process on one executor, as ``hato up --single-process``
     builds them, for ``seconds``: messages published by one node reach the others' callbacks
@@ -142,12 +215,16 @@ def main() -> int:
     parser.add_argument("--role", help="run every node of this role (hato up's table)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
                         help="a role option, e.g. driver=\"sim\" or real_time=false")
+    parser.add_argument("--inventory", action="store_true",
+                        help="every role's nodes, topics and parameters (for hato.docs)")
     parser.add_argument("--graph", type=float, metavar="SECONDS",
                         help="with --role: run the role's nodes together in one process")
     parser.add_argument("module", nargs="?")
     parser.add_argument("args", nargs=argparse.REMAINDER)
     opts = parser.parse_args()
-    if opts.role:
+    if opts.inventory:
+        report = inventory()
+    elif opts.role:
         options = {k: json.loads(v) for k, _, v in (o.partition("=") for o in opts.option)}
         if opts.graph:
             report = run_graph(opts.role, options, opts.graph)
