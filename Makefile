@@ -34,11 +34,22 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src hato_teleop hato_drivers hato_policy hato_sim tests bench
 
-bench: $(STAMP)
-	$(PY) bench/graph.py
-	$(PY) bench/sim.py
-	$(PY) bench/teleop.py
-	$(PY) bench/recording.py
+# Every benchmark in bench/ (or BENCH="bench/a.py bench/b.py"), after installing what they need
+# (the bench extra: dm_control for the IK comparison). Each prints one JSON object as its last
+# line; a failing benchmark is named and the target fails after the others have run.
+BENCH ?= $(sort $(wildcard bench/*.py))
+BENCH_STAMP := $(VENV)/.bench-installed
+
+$(BENCH_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,bench]'
+	@touch $(BENCH_STAMP)
+
+bench: $(BENCH_STAMP)
+	@failed=""; for b in $(BENCH); do \
+	  echo "== $$b"; \
+	  nice -n 5 $(PY) $$b || failed="$$failed $$b"; \
+	done; \
+	if [ -n "$$failed" ]; then echo "make bench: failed:$$failed" >&2; exit 1; fi
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache
