@@ -130,8 +130,11 @@ def inventory() -> dict:
     role_graphs: dict[str, list] = {}
     for role in roles.ROLES:
         for driver in roles.DRIVERS:
+            # A checkpoint path for roles that run a policy: its nodes stop when they fail to
+            # load it, having declared what they declare before.
             options = roles.RoleOptions(driver=driver,
-                                        source="scripted" if driver == "sim" else "oculus")
+                                        source="scripted" if driver == "sim" else "oculus",
+                                        checkpoint="runs/example")
             try:
                 specs = roles.build(role, options)
             except ValueError:
