@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parents[2]
 HARNESS = REPO / "tests" / "rclpy_jazzy" / "harness.py"
 COMMAND = "python -m hato.docs --write"
 BUILTIN_PARAMETERS = ("use_sim_time", "start_type_description_service")
-MAX_EDGE_TOPICS = 3  # an edge with more topics is labelled with their count
+MAX_EDGE_TOPICS = 5  # an edge with more topics is labelled with their count
 
 
 def inventory() -> dict:
@@ -50,9 +50,20 @@ def inventory() -> dict:
 # --- Mermaid ----------------------------------------------------------------------------------
 
 def _label(topic_names: list[str]) -> str:
-    if len(topic_names) > MAX_EDGE_TOPICS:
+    """The topics of one edge; per-camera names folded into ``/cameras/*/...``, and a count when
+    there are still too many to read."""
+    folded = sorted({_generic_camera(t) for t in topic_names})
+    if len(folded) > MAX_EDGE_TOPICS:
         return f"{len(topic_names)} topics"
-    return "<br/>".join(topic_names)
+    return "<br/>".join(folded)
+
+
+def _generic_camera(topic: str) -> str:
+    from hato import rig
+
+    for cam in rig.CAMERAS:  # "*", not "<camera>": Mermaid labels are HTML
+        topic = topic.replace(f"/{cam}/", "/*/")
+    return topic
 
 
 def mermaid(nodes: list[dict]) -> str:
