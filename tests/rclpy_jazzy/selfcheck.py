@@ -107,7 +107,21 @@ ACCEPTED = {
         (lambda p: (setattr(p.position, "x", np.float64(1.0)), p)[1])(Pose())),
     "time arithmetic": lambda: Time(seconds=2) - Time(seconds=1) + Time(seconds=1),
     "logger throttled": lambda: node().get_logger().warning("x", throttle_duration_sec=1.0),
+    "hato.graph's preset QoS profiles": lambda: [node().create_subscription(
+        JointState, "/c", lambda m: None, q) for q in (graph.qos_profile_sensor_data,
+                                                       graph.qos_profile_system_default)],
+    "hato topic echo's QoS": lambda: node().create_subscription(JointState, "/d", lambda m: None,
+                                                                _echo_qos()),
 }
+
+
+def _echo_qos():
+    import argparse
+
+    from hato.cli import graph_cmds
+
+    args = argparse.Namespace(qos_depth=5, qos_reliability=None, qos_durability="volatile")
+    return graph_cmds._echo_qos("/left_arm/joint_states", args)
 
 
 def main() -> int:

@@ -14,7 +14,7 @@ import yaml
 from hato import graph
 from hato.graph import msgs
 from hato.graph.args import parse_value
-from hato.graph.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from hato.graph.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, to_backend
 
 
 def _observe(args: argparse.Namespace):
@@ -116,7 +116,8 @@ def _echo_qos(topic: str, args: argparse.Namespace) -> QoSProfile:
         durability = DurabilityPolicy[args.qos_durability.upper()]
     if args.qos_reliability:
         reliability = ReliabilityPolicy[args.qos_reliability.upper()]
-    return QoSProfile(depth=args.qos_depth, reliability=reliability, durability=durability)
+    profile = QoSProfile(depth=args.qos_depth, reliability=reliability, durability=durability)
+    return to_backend(profile)  # rclpy's QoSProfile when it is the backend
 
 
 def _truncate(value: Any, limit: int) -> Any:

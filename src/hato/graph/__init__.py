@@ -33,7 +33,14 @@ if backend.name() == "rclpy":  # pragma: no cover - needs a ROS 2 install
     from rclpy import executors
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from rclpy.qos import QoSProfile  # noqa: F811
+    from rclpy.qos import (  # noqa: F811 - rclpy's own, which its create_* calls accept
+        DurabilityPolicy,
+        HistoryPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+        qos_profile_sensor_data,
+        qos_profile_system_default,
+    )
 
     init = _rclpy.init
     shutdown = _rclpy.shutdown
