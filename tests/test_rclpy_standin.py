@@ -140,3 +140,18 @@ def test_every_node_program_is_run_by_one_of_these_tests():
     missing = sorted(programs - covered)
     assert not missing, (f"{missing} never run on the rclpy stand-in: add their role to SIM_ROLES "
                          "or a test double to tests/rclpy_jazzy/hw_factories.py")
+
+
+def test_the_graph_commands_run_on_rclpy_or_say_what_to_use_instead():
+    out = subprocess.run([sys.executable, str(HARNESS.parent / "cli_check.py")],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr[-3000:]
+    results = json.loads(out.stdout.strip().splitlines()[-1])
+    for name, r in results.items():
+        assert r["error"] is None, f"`hato {name}` raised on rclpy:\n{r['error']}"
+    assert results["topic pub"]["rc"] == 0
+    assert results["record start"]["rc"] == 2
+    assert "no recorder is listening" in results["record start"]["stderr"]
+    assert results["topic echo"]["rc"] == 1  # nothing published: no message within the timeout
+    for name in ("topic list", "node list"):
+        assert results[name]["rc"] == 2 and "ros2" in results[name]["stderr"], results[name]

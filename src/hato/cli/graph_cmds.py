@@ -21,6 +21,10 @@ def _observe(args: argparse.Namespace):
     from hato.graph.context import default_context
     from hato.graph.introspect import observe
 
+    if graph.backend.name() == "rclpy":
+        # The listing reads hato's own announcements, which only the Cyclone DDS runtime sends.
+        raise RuntimeError("on the rclpy backend use `ros2 node list|info` and `ros2 topic "
+                           "list|info`, or run this with HATO_GRAPH_BACKEND=cyclonedds")
     graph.init(args=[])
     try:
         return observe(default_context, args.spin_time)
