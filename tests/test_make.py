@@ -26,3 +26,20 @@ def test_make_bench_installs_the_bench_extra_then_runs_every_benchmark():
     extra = tomllib.loads((REPO / "pyproject.toml").read_text())["project"][
         "optional-dependencies"]["bench"]
     assert any(r.startswith("dm_control") for r in extra)  # the IK comparison in bench/teleop.py
+
+
+def test_every_benchmark_has_its_last_line_quoted_in_benchmarks_md():
+    import json
+    import re
+
+    text = (REPO / "BENCHMARKS.md").read_text()
+    quoted = re.findall(r"^`(\{.*\})`$", text, re.M)
+    for line in quoted:
+        json.loads(line)  # quoted verbatim: each one is the JSON object a benchmark printed
+    for bench in sorted((REPO / "bench").glob("*.py")):
+        name = f"bench/{bench.name}"
+        assert name in text, f"BENCHMARKS.md has no section for {name}"
+        after = text[text.index(name):]
+        nxt = after.find("\n## ", 1)
+        assert re.search(r"^`\{.*\}`$", after[:nxt if nxt > 0 else None], re.M), (
+            f"BENCHMARKS.md quotes no last line of {name} in its section")
