@@ -23,6 +23,8 @@ FACTORIES = REPO / "tests" / "rclpy_jazzy" / "hw_factories.py"
 BUILTIN_PARAMETERS = {"use_sim_time", "start_type_description_service"}  # rclpy declares them
 # Roles run here with the simulation (they need no device); hardware drivers run on test doubles.
 SIM_ROLES = [("sim", {}), ("teleop", {}), ("record", {"real_time": False})]
+if "deploy" in roles.ROLES:  # the policy node needs no checkpoint when the server is elsewhere
+    SIM_ROLES.append(("deploy", {"server": "remote"}))
 sys.path.insert(0, str(FACTORIES.parent))
 import hw_factories  # noqa: E402
 
