@@ -75,6 +75,8 @@ CHECKS = {
     "unknown message field": lambda: setattr(JointState(), "positions", [0.0]),
     "unknown constructor argument": lambda: JointState(positions=[0.0]),
     "wrong size fixed array": lambda: publish((lambda m: (setattr(m, "k", [0.0] * 8), m)[1])(CameraInfo())),
+    "int in a byte field": lambda: publish((lambda m: (setattr(m, "level", 1), m)[1])(
+        get_message("diagnostic_msgs/msg/DiagnosticStatus")())),
     "string list holding an int": lambda: publish((lambda m: (setattr(m, "name", [1]), m)[1])(JointState())),
     "ok() with a positional context": lambda: rclpy.ok(None),
     "init twice": lambda: (fresh(), rclpy.init(args=[])),
@@ -105,6 +107,9 @@ ACCEPTED = {
         ["a", "b"], np.array([1.0, 2.0]), stamp=convert.ns_to_stamp(5))),
     "numpy float64 in a float field": lambda: publish(
         (lambda p: (setattr(p.position, "x", np.float64(1.0)), p)[1])(Pose())),
+    "a byte constant in a byte field": lambda: publish((lambda m, c: (setattr(m, "level", c.WARN), m)[1])(
+        get_message("diagnostic_msgs/msg/DiagnosticStatus")(),
+        get_message("diagnostic_msgs/msg/DiagnosticStatus"))),
     "time arithmetic": lambda: Time(seconds=2) - Time(seconds=1) + Time(seconds=1),
     "logger throttled": lambda: node().get_logger().warning("x", throttle_duration_sec=1.0),
     "hato.graph's preset QoS profiles": lambda: [node().create_subscription(

@@ -259,8 +259,9 @@ def message_class(type_name: str) -> type:
         "get_fields_and_field_types": classmethod(lambda cls: dict(cls._fields_and_field_types)),
     }
     namespace.update({f: prop(s) for f, s in table.items()})
-    for const_name, _type, value in consts:
-        namespace[const_name] = value
+    for const_name, const_type, value in consts:
+        # rosidl makes a byte (octet) constant a 1-byte bytes object, as it does byte fields
+        namespace[const_name] = bytes([value]) if const_type == "byte" else value
     meta = type(f"Metaclass_{name}", (_Metaclass,), {"_TYPE_SUPPORT": None,
                                                     "_TYPE_NAME": type_name})
     return meta(name, (), namespace)
@@ -337,6 +338,8 @@ def to_rosbags(msg: Any) -> Any:
             values[f] = [to_rosbags(x) for x in v] if spec.kind != _NAME else to_rosbags(v)
         elif spec.base in _TYPECODE and spec.kind != _BASE:
             values[f] = np.asarray(v, dtype=_dtype(spec.base))
+        elif spec.kind == _BASE and spec.base == "byte":
+            values[f] = v[0]  # rosbags holds a byte as an int
         else:
             values[f] = list(v) if spec.kind != _BASE else v
     return store.types[type_name](**values)
@@ -357,6 +360,8 @@ def from_rosbags(obj: Any, type_name: str) -> Any:
                 seq.frombytes(arr.tobytes())
                 arr = seq
             kwargs[f] = arr
+        elif spec.kind == _BASE and spec.base == "byte":
+            kwargs[f] = bytes([int(v)])
         elif spec.kind == _BASE and _python_type(spec.base) in (int, float, bool):
             kwargs[f] = _python_type(spec.base)(v)
         else:
