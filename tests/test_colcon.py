@@ -16,8 +16,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PYTHON_PACKAGES = {"hato": "src", "hato_teleop": "hato_teleop", "hato_drivers": "hato_drivers",
-                   "hato_sim": "hato_sim", "hato_policy": "hato_policy"}
+EXPECTED_PYTHON_PACKAGES = {"hato", "hato_teleop", "hato_drivers", "hato_sim", "hato_policy"}
 
 
 def _colcon() -> str:
@@ -70,19 +69,29 @@ def test_colcon_meta_settings_are_per_package_options_colcon_applies():
     assert "-DBUILD_TESTING=OFF" in meta["names"]["hato_msgs"]["cmake-args"]
 
 
+def _python_packages() -> dict[str, str]:
+    """name -> folder of every ament_python package colcon finds in the repository."""
+    out = subprocess.run([_colcon(), "list"], cwd=REPO, capture_output=True, text=True,
+                         check=True).stdout
+    rows = [line.split() for line in out.splitlines() if line.strip()]
+    return {name: path for name, path, kind in rows if kind == "(ros.ament_python)"}
+
+
 @pytest.mark.slow
 def test_colcon_builds_and_installs_every_python_package(tmp_path):
+    packages = _python_packages()
+    assert EXPECTED_PYTHON_PACKAGES <= set(packages)
     cmd = [_colcon(), "--log-base", str(tmp_path / "log"), "build",
            "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install"),
-           "--paths", *PYTHON_PACKAGES.values()]
+           "--paths", *packages.values()]
     out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
-    for name in PYTHON_PACKAGES:
+    for name in packages:
         assert f"Finished <<< {name}" in out.stdout, f"colcon did not build {name}"
     install = tmp_path / "install"
     site = f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages"
     paths = []
-    for name, folder in PYTHON_PACKAGES.items():
+    for name, folder in packages.items():
         prefix = install / name
         assert (prefix / "share" / name / "package.xml").is_file(), name
         assert (prefix / "share/ament_index/resource_index/packages" / name).is_file(), name
@@ -92,7 +101,7 @@ def test_colcon_builds_and_installs_every_python_package(tmp_path):
             assert script.is_file() and os.access(script, os.X_OK), f"no executable {script}"
             assert module in script.read_text() or exe in script.read_text()
     # The installed packages import from the install prefix alone, without the source tree.
-    modules = [m for name, folder in PYTHON_PACKAGES.items()
+    modules = [m for name, folder in packages.items()
                for m in [name, *_nodes(REPO / folder).values()]]
     # hato_msgs' own install (rosidl, not built here) puts its .msg files in share/hato_msgs/msg,
     # where the Cyclone DDS backend reads them through AMENT_PREFIX_PATH.
@@ -102,7 +111,7 @@ def test_colcon_builds_and_installs_every_python_package(tmp_path):
         shutil.copy(f, msgs / f.name)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "HATO_MSGS_DIR")}
     env["PYTHONPATH"] = os.pathsep.join(paths)
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(str(install / n) for n in [*PYTHON_PACKAGES, "hato_msgs"])
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(str(install / n) for n in [*packages, "hato_msgs"])
     probe = ("import importlib, json, sys; "
              "print(json.dumps({m: importlib.import_module(m).__file__ for m in sys.argv[1:]}))")
     got = subprocess.run([sys.executable, "-c", probe, *modules], cwd=tmp_path, env=env,
