@@ -14,13 +14,17 @@ import yaml
 from hato import graph
 from hato.graph import msgs
 from hato.graph.args import parse_value
-from hato.graph.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from hato.graph.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, to_backend
 
 
 def _observe(args: argparse.Namespace):
     from hato.graph.context import default_context
     from hato.graph.introspect import observe
 
+    if graph.backend.name() == "rclpy":
+        # The listing reads hato's own announcements, which only the Cyclone DDS runtime sends.
+        raise RuntimeError("on the rclpy backend use `ros2 node list|info` and `ros2 topic "
+                           "list|info`, or run this with HATO_GRAPH_BACKEND=cyclonedds")
     graph.init(args=[])
     try:
         return observe(default_context, args.spin_time)
@@ -116,7 +120,8 @@ def _echo_qos(topic: str, args: argparse.Namespace) -> QoSProfile:
         durability = DurabilityPolicy[args.qos_durability.upper()]
     if args.qos_reliability:
         reliability = ReliabilityPolicy[args.qos_reliability.upper()]
-    return QoSProfile(depth=args.qos_depth, reliability=reliability, durability=durability)
+    profile = QoSProfile(depth=args.qos_depth, reliability=reliability, durability=durability)
+    return to_backend(profile)  # rclpy's QoSProfile when it is the backend
 
 
 def _truncate(value: Any, limit: int) -> Any:

@@ -17,6 +17,7 @@ _AREAS = (
     "hato_policy.cli",
     "hato.cli.demo",
     "hato.cli.collect",
+    "hato.docs",
 )
 
 DESCRIPTION = """\
