@@ -3,8 +3,10 @@
 #   libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6  offscreen MuJoCo rendering without a GPU
 #   libusb-1.0-0                                     RealSense cameras (pyrealsense2)
 #   python3-venv                                     creating .venv/
+#   chromium                                         the browser test of the live view
+#                                                    (headless, software WebGL)
 set -euo pipefail
-pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libusb-1.0-0)
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libusb-1.0-0 chromium)
 if ! python3 -c "import ensurepip" >/dev/null 2>&1; then pkgs+=(python3-venv); fi
 missing=()
 for p in "${pkgs[@]}"; do

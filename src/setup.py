@@ -6,6 +6,7 @@ PACKAGE = "hato"
 # ros2 run hato <executable>: executable -> module with main()
 NODES = {
     "recorder": "hato.recording.recorder_node",
+    "viewer": "hato.viewer.viewer_node",
     "hato": "hato.cli.main",
 }
 

@@ -52,6 +52,9 @@ class RoleOptions:
     output_dir: str = "data/bags"
     checkpoint: str = ""
     server: str = "local"
+    view: bool = False  # add the browser viewer
+    view_port: int = 9090
+    view_grpc_port: int = 9876
 
 
 DRIVERS = ("sim", "hw")
@@ -99,6 +102,12 @@ def recorder_nodes(o: RoleOptions) -> list[NodeSpec]:
                      {"output_dir": o.output_dir, **_time(o)})]
 
 
+def viewer_nodes(o: RoleOptions) -> list[NodeSpec]:
+    """The browser viewer: its own process, best-effort subscriptions only."""
+    return [NodeSpec("viewer", "hato.viewer.viewer_node",
+                     {"web_port": o.view_port, "grpc_port": o.view_grpc_port})]
+
+
 def _sim(o: RoleOptions) -> list[NodeSpec]:
     if o.driver != "sim":
         raise ValueError("the sim role runs the simulation; use driver 'sim'")
@@ -126,6 +135,8 @@ def build(role: str, options: RoleOptions) -> list[NodeSpec]:
     except KeyError:
         raise ValueError(f"unknown role {role!r}; roles: {', '.join(ROLES)}") from None
     nodes = factory(options)
+    if options.view:
+        nodes += viewer_nodes(options)
     names = [n.name for n in nodes]
     if len(set(names)) != len(names):
         raise ValueError(f"role {role!r} has duplicate node names: {names}")

@@ -16,6 +16,7 @@ _AREAS = (
     "hato_sim.cli",
     "hato_policy.cli",
     "hato.cli.demo",
+    "hato.viewer.cli",
 )
 
 DESCRIPTION = """\

@@ -27,7 +27,8 @@ def _options(args: argparse.Namespace) -> roles.RoleOptions:
         driver=args.driver, task=args.task, seed=args.seed, init=args.init,
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
         real_time=not args.fast, cameras=not args.no_cameras, record=args.record,
-        output_dir=args.output_dir,
+        output_dir=args.output_dir, view=args.view, view_port=args.view_port,
+        view_grpc_port=args.view_grpc_port,
     )
 
 
@@ -183,6 +184,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: scripted with --driver sim, oculus with --driver hw)")
     p.add_argument("--record", action="store_true", help="add the recorder (teleop role)")
     p.add_argument("--output-dir", default="data/bags", help="where the recorder writes bags")
+    p.add_argument("--view", action="store_true",
+                   help="add the browser viewer (prints the URL to open; see `hato view`)")
+    p.add_argument("--view-port", type=int, default=9090, help="web viewer port with --view")
+    p.add_argument("--view-grpc-port", type=int, default=9876,
+                   help="port of the viewer's data server with --view")
     p.add_argument("--fast", action="store_true",
                    help="run the simulation as fast as possible (nodes follow /clock)")
     p.add_argument("--no-cameras", action="store_true", help="do not render sim cameras")

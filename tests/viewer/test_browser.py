@@ -1,0 +1,148 @@
+"""The live view in a real browser: headless Chromium (software WebGL) opens the page served by
+``hato up teleop --view`` while the scripted operator moves the arms, and the camera panels must
+show the scene and change.
+
+Set HATO_VIEW_SCREENSHOT=docs/viewer.png to keep the last screenshot (the README's picture).
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--enable-unsafe-swiftshader"]
+VIEWPORT = {"width": 1024, "height": 640}
+# The colour row of the layout (hato.viewer.rerun_log.blueprint): the left 3/5 of the page,
+# below the top bar and the panel titles, above the depth row. Fractions of the page size.
+COLOUR_ROW = (0.0, 0.6, 0.08, 0.36)  # x0, x1, y0, y1
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _colour_panels(png: bytes) -> list[np.ndarray]:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE).astype(float)
+    h, w = img.shape
+    x0, x1, y0, y1 = COLOUR_ROW
+    row = img[int(y0 * h):int(y1 * h), int(x0 * w):int(x1 * w)]
+    return np.array_split(row, 3, axis=1)
+
+
+def _shows_scene(panels: list[np.ndarray]) -> bool:
+    """Every camera panel has image content (a blank or loading panel is nearly uniform)."""
+    return all(p.std() > 12.0 for p in panels)
+
+
+def _follow(proc: subprocess.Popen, lines: list[str]) -> None:
+    """Collect the process's output lines in the background."""
+    def run() -> None:
+        for line in proc.stdout:
+            lines.append(line.rstrip("\n"))
+
+    threading.Thread(target=run, daemon=True).start()
+
+
+def _wait_for_line(proc: subprocess.Popen, pattern: str, timeout: float, lines: list[str]) -> str:
+    deadline = time.monotonic() + timeout
+    seen = 0
+    while time.monotonic() < deadline and proc.poll() is None:
+        for line in lines[seen:]:
+            m = re.search(pattern, line)
+            if m:
+                return m.group(0)
+        seen = len(lines)
+        time.sleep(0.05)
+    raise AssertionError(f"no line matching {pattern!r} within {timeout} s:\n" + "\n".join(lines))
+
+
+@pytest.fixture
+def chromium() -> str:
+    if not Path(CHROMIUM).exists():
+        pytest.skip("chromium is not installed (scripts/install_system_deps.sh installs it)")
+    pytest.importorskip("playwright", reason="playwright (dev extra) drives chromium")
+    return CHROMIUM
+
+
+def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    web, grpc = _free_port(), _free_port()
+    cmd = [sys.executable, "-m", "hato.cli.main", "up", "teleop", "--view", "--view-port",
+           str(web), "--view-grpc-port", str(grpc), "-p", "viewer:image_rate_hz:=2.0",
+           "-p", "viewer:state_rate_hz:=5.0",
+           "-p", "sim_bridge:camera_height:=240", "-p", "sim_bridge:camera_width:=320",
+           "--duration", "300"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    lines: list[str] = []
+    _follow(proc, lines)
+    try:
+        url = _wait_for_line(proc, r"http://localhost:\d+/\?url=\S+", 60.0, lines)
+        assert f":{web}/" in url
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch_persistent_context(  # a fresh, empty profile
+                str(tmp_path / "profile"), executable_path=chromium, headless=True,
+                args=CHROMIUM_FLAGS, viewport=VIEWPORT)
+            try:
+                page = browser.new_page()
+                page.goto(url, wait_until="load", timeout=60_000)
+                cdp = page.context.new_cdp_session(page)
+
+                def shot() -> bytes:
+                    # CDP's capture does not wait for web fonts (Playwright's screenshot can hang
+                    # on a page whose canvas repaints continuously).
+                    return base64.b64decode(cdp.send("Page.captureScreenshot",
+                                                     {"format": "png"})["data"])
+
+                t0 = time.monotonic()
+                deadline = t0 + 150.0
+                first = shot()
+                while not _shows_scene(_colour_panels(first)):
+                    assert time.monotonic() < deadline, "camera panels stayed blank"
+                    first = shot()
+                before = _colour_panels(first)
+                later = first
+                while True:
+                    later = shot()
+                    after = _colour_panels(later)
+                    change = [float(np.abs(a - b).mean()) for a, b in zip(after, before,
+                                                                          strict=True)]
+                    if _shows_scene(after) and max(change) > 1.0:
+                        print(f"scene after {time.monotonic() - t0:.1f} s, change {change}")
+                        break
+                    assert time.monotonic() < deadline, f"camera panels did not change ({change})"
+            finally:
+                browser.close()
+        (tmp_path / "viewer.png").write_bytes(later)
+        keep = os.environ.get("HATO_VIEW_SCREENSHOT")
+        if keep:
+            Path(keep).write_bytes(later)
+        assert proc.poll() is None, "the role stopped while the page was open:\n" + "\n".join(lines)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
