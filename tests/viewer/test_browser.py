@@ -26,32 +26,44 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--enable-unsafe-swiftshader"]
+                  "--disable-sync", "--enable-unsafe-swiftshader",
+                  "--js-flags=--no-wasm-tier-up"]  # no second compile of the viewer's wasm
 VIEWPORT = {"width": 1024, "height": 640}
-# The colour row of the layout (hato.viewer.rerun_log.blueprint): the left 3/5 of the page,
-# below the top bar and the panel titles, above the depth row. Fractions of the page size.
+# Rows of the layout (hato.viewer.rerun_log.blueprint) as fractions of the page: the cameras
+# take the left 3/5, colour frames below the top bar, depth frames under them.
 COLOUR_ROW = (0.0, 0.6, 0.08, 0.36)  # x0, x1, y0, y1
+DEPTH_ROW = (0.0, 0.6, 0.44, 0.70)
+
+
+def _panels(img: np.ndarray, box: tuple[float, float, float, float]) -> list[np.ndarray]:
+    h, w = img.shape[:2]
+    x0, x1, y0, y1 = box
+    row = img[int(y0 * h):int(y1 * h), int(x0 * w):int(x1 * w)]
+    return np.array_split(row, 3, axis=1)
+
+
+def _decode(png: bytes) -> np.ndarray:
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1].astype(float)
+
+
+def _saturated(panel: np.ndarray, chroma: float = 60.0) -> float:
+    """Share of strongly coloured pixels (the page's own chrome is grey)."""
+    return float(((panel.max(axis=2) - panel.min(axis=2)) > chroma).mean())
+
+
+def _scene(img: np.ndarray) -> bool:
+    """The camera panels show frames: each depth panel is mostly colour-mapped (the welcome page
+    and empty panels are grey), no colour panel is blank or still loading (nearly uniform)."""
+    colour, depth = _panels(img, COLOUR_ROW), _panels(img, DEPTH_ROW)
+    return all(_saturated(d) > 0.3 for d in depth) and all(c.std() > 12.0 for c in colour)
 
 
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _colour_panels(png: bytes) -> list[np.ndarray]:
-    import cv2
-
-    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE).astype(float)
-    h, w = img.shape
-    x0, x1, y0, y1 = COLOUR_ROW
-    row = img[int(y0 * h):int(y1 * h), int(x0 * w):int(x1 * w)]
-    return np.array_split(row, 3, axis=1)
-
-
-def _shows_scene(panels: list[np.ndarray]) -> bool:
-    """Every camera panel has image content (a blank or loading panel is nearly uniform)."""
-    return all(p.std() > 12.0 for p in panels)
 
 
 def _follow(proc: subprocess.Popen, lines: list[str]) -> None:
@@ -84,6 +96,27 @@ def chromium() -> str:
     return CHROMIUM
 
 
+def _wait_for_camera_frames(timeout: float) -> None:
+    """Until the sim publishes camera frames (so the page has something to show at once)."""
+    from hato import graph, topics
+    from hato.graph.msgs import get_message
+    from hato.viewer.viewer_node import best_effort_qos
+
+    graph.init(args=[])
+    node = graph.Node("browser_test_probe")
+    frames: list[bytes] = []
+    node.create_subscription(get_message("sensor_msgs/msg/Image"), topics.camera_color("head"),
+                             frames.append, best_effort_qos(""), raw=True)
+    ex = graph.executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        assert graph.spin_until(ex, lambda: bool(frames), timeout), "the sim published no frames"
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        graph.shutdown()
+
+
 def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
     from playwright.sync_api import sync_playwright
 
@@ -100,6 +133,7 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
     try:
         url = _wait_for_line(proc, r"http://localhost:\d+/\?url=\S+", 60.0, lines)
         assert f":{web}/" in url
+        _wait_for_camera_frames(90.0)
         with sync_playwright() as pw:
             browser = pw.chromium.launch_persistent_context(  # a fresh, empty profile
                 str(tmp_path / "profile"), executable_path=chromium, headless=True,
@@ -118,17 +152,17 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
                 t0 = time.monotonic()
                 deadline = t0 + 150.0
                 first = shot()
-                while not _shows_scene(_colour_panels(first)):
-                    assert time.monotonic() < deadline, "camera panels stayed blank"
+                while not _scene(_decode(first)):
+                    assert time.monotonic() < deadline, "the camera panels never showed frames"
                     first = shot()
-                before = _colour_panels(first)
-                later = first
+                before = _panels(_decode(first), COLOUR_ROW)
                 while True:
                     later = shot()
-                    after = _colour_panels(later)
+                    img = _decode(later)
+                    after = _panels(img, COLOUR_ROW)
                     change = [float(np.abs(a - b).mean()) for a, b in zip(after, before,
                                                                           strict=True)]
-                    if _shows_scene(after) and max(change) > 1.0:
+                    if _scene(img) and max(change) > 1.0:
                         print(f"scene after {time.monotonic() - t0:.1f} s, change {change}")
                         break
                     assert time.monotonic() < deadline, f"camera panels did not change ({change})"

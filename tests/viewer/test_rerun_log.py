@@ -187,3 +187,31 @@ def test_hato_view_bag_save_writes_an_rrd(tmp_path, ts):
                           str(tmp_path / "missing"), "--save", str(out)],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "missing" in bad.stderr
+
+
+def test_hato_view_bag_serves_the_page(tmp_path, ts):
+    import socket
+    import urllib.request
+
+    synthetic.write_episode(tmp_path / "ep", ts, synthetic.SynthSpec(duration_s=1.0))
+    ports = []
+    for _ in range(2):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            ports.append(s.getsockname()[1])
+    proc = subprocess.Popen([sys.executable, "-m", "hato.cli.main", "view", "--bag",
+                             str(tmp_path / "ep"), "--port", str(ports[0]), "--grpc-port",
+                             str(ports[1]), "--duration", "60"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        url = None
+        for line in proc.stdout:  # ends when the process does
+            if "open http://" in line:
+                url = line.split("open ", 1)[1].split()[0]
+                break
+        assert url and f":{ports[0]}/" in url and str(ports[1]) in url
+        page = urllib.request.urlopen(url, timeout=30).read()
+        assert b"<html" in page.lower()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)

@@ -70,7 +70,7 @@ def _view_bag(args: argparse.Namespace) -> int:
     if args.save is not None:
         rec.save(str(args.save), default_blueprint=rerun_log.blueprint(time_panel=True))
     else:
-        url = serve(rec, args.port, args.grpc_port, memory_limit="4GiB")
+        url = serve(rec, args.port, args.grpc_port, memory_limit="4GiB", time_panel=True)
     result = bag.log_bag(args.bag, RigLogger(rec, image_scale=args.image_scale),
                          image_rate_hz=args.rate, progress=sys.stderr.isatty())
     n = sum(result.logged.values())

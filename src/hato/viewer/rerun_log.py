@@ -7,7 +7,6 @@ them); nothing here touches the graph.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -62,15 +61,11 @@ def _joint_names(limb: str) -> list[str]:
     return rig.arm_joint_names(side) if part == "arm" else rig.hand_joint_names(side)
 
 
-@functools.cache
-def _arm_fk(side: str, q: tuple[float, ...]) -> np.ndarray:
+def default_fk(side: str, q: np.ndarray) -> np.ndarray:
+    """Flange pose in the arm base frame, from the shared kinematic model."""
     from hato.robot.model import arm_model
 
-    return arm_model(side).fk(np.asarray(q))
-
-
-def default_fk(side: str, q: np.ndarray) -> np.ndarray:
-    return _arm_fk(side, tuple(float(v) for v in q))
+    return arm_model(side).fk(q)
 
 
 def blueprint(time_panel: bool = False) -> rrb.Blueprint:
@@ -95,8 +90,9 @@ def blueprint(time_panel: bool = False) -> rrb.Blueprint:
                        rrb.TimeSeriesView(origin="state", name="task / recorder")),
         row_shares=[4, 3, 3])
     return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]),
-                         rrb.TimePanel(state="expanded" if time_panel else "collapsed"), rrb.BlueprintPanel(state="collapsed"),
-                         rrb.SelectionPanel(state="collapsed"), collapse_panels=True)
+                         rrb.TimePanel(state="expanded" if time_panel else "collapsed"),
+                         rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"))
 
 
 class RigLogger:

@@ -19,7 +19,7 @@ from typing import Any
 
 import rerun as rr
 
-from hato import graph, topics
+from hato import graph
 from hato.graph import Node, ParameterDescriptor
 from hato.graph import msgs as gmsgs
 from hato.graph.msgs import get_message
@@ -30,14 +30,12 @@ from hato.viewer.rerun_log import IMAGE_KINDS, STREAMS, RigLogger
 APP_ID = "hato"
 
 
-def best_effort_qos(topic: str) -> Any:
-    """Best-effort, newest sample only; latched topics keep transient-local durability so the
-    viewer still gets the last status when it starts after the publisher."""
-    base = topics.BY_NAME.get(topic.removesuffix("/compressed"))
-    durable = base is not None and base.qos == "latched"
-    return graph.qos.to_backend(QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE))
+def best_effort_qos(_topic: str) -> Any:
+    """Best-effort, volatile, newest sample only, for every topic. Best-effort readers get no
+    transient-local history in DDS, so the latched status topics come through their periodic
+    republishing (the sim's task status at 2 Hz, the recorder's status at 1 Hz)."""
+    return graph.qos.to_backend(QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                           durability=DurabilityPolicy.VOLATILE))
 
 
 def check_port_free(port: int, what: str) -> None:
@@ -59,12 +57,12 @@ def viewer_url(web_port: int, grpc_uri: str) -> str:
 
 
 def serve(rec: rr.RecordingStream, web_port: int, grpc_port: int,
-          memory_limit: str = "1GiB") -> str:
+          memory_limit: str = "1GiB", time_panel: bool = False) -> str:
     """Start rerun's gRPC server and web viewer for ``rec``; the URL to open."""
     check_port_free(web_port, "web viewer")
     check_port_free(grpc_port, "grpc server")
     uri = rec.serve_grpc(grpc_port=grpc_port, server_memory_limit=memory_limit,
-                         default_blueprint=rerun_log.blueprint())
+                         default_blueprint=rerun_log.blueprint(time_panel))
     rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
     return viewer_url(web_port, uri)
 
@@ -81,7 +79,8 @@ class ViewerNode(Node):
         scale = float(p("image_scale", 0.5, "camera frames are shrunk by this factor"))
         quality = int(p("jpeg_quality", 0, "JPEG quality of the colour frames sent to the page "
                                            "(0: raw frames, the cheapest to draw)"))
-        memory = str(p("memory_limit", "1GiB", "data the server keeps for late viewers"))
+        memory = str(p("memory_limit", "512MiB", "data the server keeps for pages that connect "
+                                                   "late (the oldest goes first)"))
         save_path = str(p("save_path", "", "write an .rrd file instead of serving the page"))
         nice = int(p("nice", 10, "nice increment of the viewer's own process (0: none), so "
                                  "the rig's nodes keep priority"))
