@@ -10,9 +10,10 @@ bag), and the viewer's CPU share is sampled (percent of one core). ``--browser``
 headless Chromium page open on the viewer (its rendering is the browser's cost, not the node's).
 
 Last line: one JSON object with viewer_cpu_percent, teleop_latency_p99_ms_with_view,
-teleop_latency_p99_ms_without_view (and medians, recorder counts, the ratio).
+teleop_latency_p99_ms_without_view (each the median over rounds of that round's p99; the per
+round values, pooled p99s, p50s, recorder drops and recording rates follow).
 
-    python bench/view.py [--rounds 2] [--samples 600] [--browser]
+    python bench/view.py [--rounds 3] [--samples 600] [--browser]
 """
 
 from __future__ import annotations
@@ -104,16 +105,22 @@ def _stop(proc: subprocess.Popen | None) -> None:
 def _episode_counts(out_dir: Path, before: set[str]) -> dict[str, int]:
     new = sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name not in before)
     if not new:
-        return {"messages": 0, "drops": -1}
+        return {"messages": 0, "drops": -1, "seconds": 0.0}
     info = _hato("bag", "info", str(new[-1]), "--json", timeout=120)
     data = json.loads(info.stdout)
     drops = (data.get("metadata") or {}).get("drops") or {}
-    return {"messages": int(data.get("message_count", 0)), "drops": int(sum(drops.values()))}
+    return {"messages": int(data.get("message_count", 0)), "drops": int(sum(drops.values())),
+            "seconds": float(data.get("duration_s", 0.0))}
+
+
+def _rate(episodes: list[dict]) -> float:
+    seconds = sum(c["seconds"] for c in episodes)
+    return round(sum(c["messages"] for c in episodes) / seconds, 1) if seconds else 0.0
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=2, help="without/with pairs")
+    ap.add_argument("--rounds", type=int, default=3, help="without/with pairs")
     ap.add_argument("--samples", type=int, default=600, help="latency samples per phase")
     ap.add_argument("--browser", action="store_true", help="keep a headless Chromium page open")
     args = ap.parse_args()
@@ -168,19 +175,29 @@ def main() -> int:
     finally:
         _stop(role)
         shutil.rmtree(out_dir, ignore_errors=True)
-    with_lat, without_lat = np.concatenate(results["with"]), np.concatenate(results["without"])
-    p99_with, p99_without = (float(np.percentile(x, 99)) for x in (with_lat, without_lat))
+    # Per round p99 (and recording rate), then the median over rounds: one burst of load from
+    # elsewhere on the machine moves one round, not the result. Pooled p99s are listed too.
+    p99 = {k: [float(np.percentile(x, 99)) for x in v] for k, v in results.items()}
+    pooled = {k: float(np.percentile(np.concatenate(v), 99)) for k, v in results.items()}
+    p50 = {k: float(np.median(np.concatenate(v))) for k, v in results.items()}
+    rate = {k: [_rate([c]) for c in v] for k, v in recorder.items()}
+    med_with, med_without = float(np.median(p99["with"])), float(np.median(p99["without"]))
     out = {
         "viewer_cpu_percent": round(float(np.median(cpu)), 1),
-        "teleop_latency_p99_ms_with_view": round(p99_with, 3),
-        "teleop_latency_p99_ms_without_view": round(p99_without, 3),
-        "teleop_latency_p50_ms_with_view": round(float(np.median(with_lat)), 3),
-        "teleop_latency_p50_ms_without_view": round(float(np.median(without_lat)), 3),
-        "p99_ratio_with_over_without": round(p99_with / p99_without, 3),
+        "teleop_latency_p99_ms_with_view": round(med_with, 3),
+        "teleop_latency_p99_ms_without_view": round(med_without, 3),
+        "p99_ratio_with_over_without": round(med_with / med_without, 3),
+        "teleop_latency_p50_ms_with_view": round(p50["with"], 3),
+        "teleop_latency_p50_ms_without_view": round(p50["without"], 3),
+        "teleop_latency_p99_ms_per_round_with_view": [round(x, 2) for x in p99["with"]],
+        "teleop_latency_p99_ms_per_round_without_view": [round(x, 2) for x in p99["without"]],
+        "teleop_latency_p99_ms_pooled_with_view": round(pooled["with"], 3),
+        "teleop_latency_p99_ms_pooled_without_view": round(pooled["without"], 3),
+        "viewer_cpu_percent_per_round": [round(c, 1) for c in cpu],
         "recorder_drops_with_view": sum(c["drops"] for c in recorder["with"]),
         "recorder_drops_without_view": sum(c["drops"] for c in recorder["without"]),
-        "recorder_messages_with_view": sum(c["messages"] for c in recorder["with"]),
-        "recorder_messages_without_view": sum(c["messages"] for c in recorder["without"]),
+        "recorded_msgs_per_s_with_view": round(float(np.median(rate["with"])), 1),
+        "recorded_msgs_per_s_without_view": round(float(np.median(rate["without"])), 1),
         "browser_open": bool(args.browser),
     }
     print(json.dumps(out))

@@ -106,7 +106,7 @@ def _wait_for_camera_frames(timeout: float) -> None:
     node = graph.Node("browser_test_probe")
     frames: list[bytes] = []
     node.create_subscription(get_message("sensor_msgs/msg/Image"), topics.camera_color("head"),
-                             frames.append, best_effort_qos(""), raw=True)
+                             frames.append, best_effort_qos(), raw=True)
     ex = graph.executors.SingleThreadedExecutor()
     ex.add_node(node)
     try:

@@ -30,7 +30,7 @@ from hato.viewer.rerun_log import IMAGE_KINDS, STREAMS, RigLogger
 APP_ID = "hato"
 
 
-def best_effort_qos(_topic: str) -> Any:
+def best_effort_qos() -> Any:
     """Best-effort, volatile, newest sample only, for every topic. Best-effort readers get no
     transient-local history in DDS, so the latched status topics come through their periodic
     republishing (the sim's task status at 2 Hz, the recorder's status at 1 Hz)."""
@@ -46,9 +46,9 @@ def check_port_free(port: int, what: str) -> None:
         try:
             s.bind(("0.0.0.0", port))
         except OSError as e:
-            raise RuntimeError(f"cannot serve the {what} on port {port}: {e.strerror} "
-                               f"(pick another with --port / -p {what.split()[0]}_port:=...)"
-                               ) from None
+            raise RuntimeError(f"cannot serve the {what} on port {port}: {e.strerror} (pick "
+                               "another: hato view --port/--grpc-port, hato up --view-port/"
+                               "--view-grpc-port, or -p web_port:=/grpc_port:=)") from None
 
 
 def viewer_url(web_port: int, grpc_uri: str) -> str:
@@ -101,7 +101,7 @@ class ViewerNode(Node):
         self._latest: dict[str, tuple[bytes, int]] = {}
         self.errors: dict[str, int] = {}
         self._subs = [self.create_subscription(get_message(self._types[t]), t, self._keep(t),
-                                               best_effort_qos(t), raw=True) for t in STREAMS]
+                                               best_effort_qos(), raw=True) for t in STREAMS]
         images = [t for t in STREAMS if STREAMS[t][0] in IMAGE_KINDS]
         states = [t for t in STREAMS if STREAMS[t][0] not in IMAGE_KINDS]
         self.create_timer(1.0 / image_hz, lambda: self._flush(images))
