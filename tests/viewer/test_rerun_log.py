@@ -215,3 +215,15 @@ def test_hato_view_bag_serves_the_page(tmp_path, ts):
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+def test_bag_with_compressed_images(tmp_path, ts):
+    synthetic.write_episode(tmp_path / "ep", ts, synthetic.SynthSpec(duration_s=1.0,
+                                                                     compressed=True))
+    rec = FakeRec()
+    result = log_bag(tmp_path / "ep", RigLogger(rec), image_rate_hz=5.0)
+    assert not result.bad
+    assert result.logged.get(topics.camera_color_compressed("head"), 0) >= 4
+    assert result.logged.get(topics.camera_depth("head") + "/compressed", 0) >= 4
+    (d,) = rec.paths()["cameras/head/depth"]
+    assert isinstance(d, rr.DepthImage)
