@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "arm and hand joints measured vs commanded, Quest trigger/grip, EEF poses and "
                     "sim objects in 3-D, the latest policy chunk, task and recorder state. With "
                     "--bag, shows a recorded episode with a time slider instead (or writes an "
-                    ".rrd file with --save; open it with `rerun FILE`).")
+                    ".rrd file with --save; open it with `rerun --web-viewer FILE`).")
     p.add_argument("--port", type=int, default=9090, help="HTTP port of the web viewer page")
     p.add_argument("--grpc-port", type=int, default=9876,
                    help="port of rerun's data server the page connects to")
@@ -71,6 +71,7 @@ def _view_bag(args: argparse.Namespace) -> int:
         rec.save(str(args.save), default_blueprint=rerun_log.blueprint(time_panel=True))
     else:
         url = serve(rec, args.port, args.grpc_port, memory_limit="4GiB", time_panel=True)
+        print(f"hato view: open {url}  (Ctrl-C to stop)", flush=True)
     result = bag.log_bag(args.bag, RigLogger(rec, image_scale=args.image_scale),
                          image_rate_hz=args.rate, progress=sys.stderr.isatty())
     n = sum(result.logged.values())
@@ -81,9 +82,8 @@ def _view_bag(args: argparse.Namespace) -> int:
     rec.flush()
     if args.save is not None:
         rec.disconnect()
-        print(f"hato view: wrote {args.save} (open with `rerun {args.save}`)")
+        print(f"hato view: wrote {args.save} (open it with `rerun --web-viewer {args.save}`)")
         return 0
-    print(f"hato view: open {url}  (Ctrl-C to stop)", flush=True)
     deadline = time.monotonic() + args.duration if args.duration else None
     while deadline is None or time.monotonic() < deadline:
         time.sleep(0.2)
