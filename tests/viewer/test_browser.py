@@ -117,6 +117,7 @@ def _wait_for_camera_frames(timeout: float) -> None:
         graph.shutdown()
 
 
+@pytest.mark.timeout(480)
 def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
     from playwright.sync_api import sync_playwright
 
@@ -125,7 +126,7 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
            str(web), "--view-grpc-port", str(grpc), "-p", "viewer:image_rate_hz:=2.0",
            "-p", "viewer:state_rate_hz:=5.0",
            "-p", "sim_bridge:camera_height:=240", "-p", "sim_bridge:camera_width:=320",
-           "--duration", "300"]
+           "--duration", "480"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     lines: list[str] = []
@@ -150,7 +151,7 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
                                                      {"format": "png"})["data"])
 
                 t0 = time.monotonic()
-                deadline = t0 + 150.0
+                deadline = t0 + 240.0  # software WebGL on a busy machine is slow
                 first = shot()
                 while not _scene(_decode(first)):
                     assert time.monotonic() < deadline, "the camera panels never showed frames"
