@@ -113,6 +113,19 @@ def _episode_counts(out_dir: Path, before: set[str]) -> dict[str, int]:
             "seconds": float(data.get("duration_s", 0.0))}
 
 
+def _wait_for_recorder(role: subprocess.Popen, timeout: float) -> None:
+    """Until the recorder answers (a busy machine may take minutes to start the role)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and role.poll() is None:
+        try:
+            if _hato("topic", "echo", "/recorder/status", "--once", "--timeout", "5",
+                     timeout=60).returncode == 0:
+                return
+        except subprocess.TimeoutExpired:
+            pass
+    raise RuntimeError(f"the record role did not come up within {timeout:.0f} s")
+
+
 def _rate(episodes: list[dict]) -> float:
     seconds = sum(c["seconds"] for c in episodes)
     return round(sum(c["messages"] for c in episodes) / seconds, 1) if seconds else 0.0
@@ -133,11 +146,7 @@ def main() -> int:
     cpu: list[float] = []
     recorder: dict[str, list[dict[str, int]]] = {"without": [], "with": []}
     try:
-        deadline = time.monotonic() + 120
-        while _hato("topic", "echo", "/recorder/status", "--once", "--timeout", "5",
-                    timeout=30).returncode != 0:
-            if time.monotonic() > deadline or role.poll() is not None:
-                raise RuntimeError("the record role did not come up")
+        _wait_for_recorder(role, 300.0)
         for rnd in range(args.rounds):
             for phase in ("without", "with"):
                 viewer = page = None
