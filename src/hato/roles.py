@@ -55,6 +55,9 @@ class RoleOptions:
     server: str = "local"  # local | remote | none (the model in the policy node, synchronous)
     aggregate: str = "mean"
     device: str = "auto"
+    view: bool = False  # add the browser viewer
+    view_port: int = 9090
+    view_grpc_port: int = 9876
 
 
 DRIVERS = ("sim", "hw")
@@ -140,6 +143,10 @@ def policy_nodes(o: RoleOptions) -> list[NodeSpec]:
         _need_checkpoint(o, "deploy")
         params.update(mode="sync", checkpoint=o.checkpoint, device=o.device)
     return [NodeSpec("policy_node", "hato_policy.policy_node", params)]
+def viewer_nodes(o: RoleOptions) -> list[NodeSpec]:
+    """The browser viewer: its own process, best-effort subscriptions only."""
+    return [NodeSpec("viewer", "hato.viewer.viewer_node",
+                     {"web_port": o.view_port, "grpc_port": o.view_grpc_port})]
 
 
 def _sim(o: RoleOptions) -> list[NodeSpec]:
@@ -183,6 +190,8 @@ def build(role: str, options: RoleOptions) -> list[NodeSpec]:
     except KeyError:
         raise ValueError(f"unknown role {role!r}; roles: {', '.join(ROLES)}") from None
     nodes = factory(options)
+    if options.view:
+        nodes += viewer_nodes(options)
     names = [n.name for n in nodes]
     if len(set(names)) != len(names):
         raise ValueError(f"role {role!r} has duplicate node names: {names}")

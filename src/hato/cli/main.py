@@ -18,6 +18,7 @@ _AREAS = (
     "hato.cli.demo",
     "hato.cli.collect",
     "hato.docs",
+    "hato.viewer.cli",
 )
 
 DESCRIPTION = """\

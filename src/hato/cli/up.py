@@ -28,7 +28,8 @@ def _options(args: argparse.Namespace) -> roles.RoleOptions:
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
         real_time=not args.fast, clock=args.clock, cameras=not args.no_cameras,
         record=args.record, output_dir=args.output_dir, checkpoint=args.checkpoint or "",
-        server=args.server, aggregate=args.aggregate, device=args.device,
+        server=args.server, aggregate=args.aggregate, device=args.device, view=args.view,
+        view_port=args.view_port, view_grpc_port=args.view_grpc_port,
     )
 
 
@@ -194,6 +195,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "open_loop or inpaint")
     p.add_argument("--device", default="auto",
                    help="torch device of the model: auto (cuda when present), cpu, cuda")
+    p.add_argument("--view", action="store_true",
+                   help="add the browser viewer (prints the URL to open; see `hato view`)")
+    p.add_argument("--view-port", type=int, default=9090, help="web viewer port with --view")
+    p.add_argument("--view-grpc-port", type=int, default=9876,
+                   help="port of the viewer's data server with --view")
     p.add_argument("--fast", action="store_true",
                    help="run the simulation as fast as possible (nodes follow /clock)")
     p.add_argument("--clock", choices=["real_time", "fast", "lockstep"], default="",
