@@ -2,9 +2,10 @@
 
 In process: the scripted operator drives the mapping/IK/hand cores and the Sim class directly
 (fast, no transport). Through the graph: every seed starts the teleop role with the sim as the
-rig and the scripted Quest source, each node in its own process, the sim running as fast as it
-can with the nodes on /clock (hato_teleop.graph_episode). The suite runs seed 0 of each task
-through the graph; this script runs all of them.
+rig and the scripted Quest source, each node in its own process, the sim on the lockstep clock
+by default (hato_teleop.graph_episode). The suite runs seed 0 of each task through the graph;
+this script runs all of them. A task is ``name`` or ``name:init`` (block_stacking:rare); a task
+without a scripted operator is reported as such, with no count.
 
 Last line: one JSON object with the success counts per task and mode.
 """
@@ -20,7 +21,8 @@ import time
 os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-TASKS = ("slippery_handover", "block_stacking")
+TASKS = ("slippery_handover", "block_stacking", "block_stacking:rare", "wine_pouring",
+         "steak_serving")
 
 
 def main() -> int:
@@ -28,43 +30,55 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--tasks", nargs="+", default=list(TASKS))
     ap.add_argument("--mode", choices=("both", "inprocess", "graph"), default="both")
+    ap.add_argument("--clock", choices=("lockstep", "fast", "real_time"), default="lockstep",
+                    help="the sim clock of the graph runs")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "96")))
     args = ap.parse_args()
-    out: dict[str, object] = {"seeds": args.seeds}
+    out: dict[str, object] = {"seeds": args.seeds, "clock": args.clock}
+    from hato_teleop.scripted import PLANS
+
+    tasks = []
+    for spec in args.tasks:
+        task, _, init = spec.partition(":")
+        if task in PLANS:
+            tasks.append((spec, task, init or "default"))
+        else:
+            out[f"{spec}_operator"] = "none"
+            print(f"{spec}: no scripted operator", flush=True)
     if args.mode in ("both", "inprocess"):
         from hato_sim.sim import Sim
         from hato_teleop.inprocess import run_episode
 
-        for task in args.tasks:
-            sim = Sim(task, 0, camera_height=48, camera_width=64)
+        for spec, task, init in tasks:
+            sim = Sim(task, 0, init, camera_height=48, camera_width=64)
             ok, t0 = 0, time.monotonic()
             for seed in range(args.seeds):
-                r = run_episode(task, seed, sim=sim, max_time=22.0)
+                r = run_episode(task, seed, init=init, sim=sim, max_time=22.0)
                 ok += r.success
-                print(f"inprocess {task} seed {seed}: success={r.success} pickup={r.pickup} "
+                print(f"inprocess {spec} seed {seed}: success={r.success} pickup={r.pickup} "
                       f"t={r.sim_time:.1f}s ik_failures={r.ik_failures}", flush=True)
             sim.close()
-            out[f"{task}_inprocess_success"] = ok
-            out[f"{task}_inprocess_wall_s"] = round(time.monotonic() - t0, 1)
+            out[f"{spec}_inprocess_success"] = ok
+            out[f"{spec}_inprocess_wall_s"] = round(time.monotonic() - t0, 1)
     if args.mode in ("both", "graph"):
         os.environ.update(ROS_DOMAIN_ID=str(args.domain),
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         from hato_teleop.graph_episode import run
 
-        for task in args.tasks:
+        for spec, task, init in tasks:
             ok, t0 = 0, time.monotonic()
             for seed in range(args.seeds):
                 try:
-                    r = run(task, seed)
+                    r = run(task, seed, clock=args.clock, init=init)
                     success, pickup, st = r.success, r.pickup, r.sim_time
                 except RuntimeError as e:
                     success, pickup, st = False, False, 0.0
-                    print(f"graph {task} seed {seed}: {e}", flush=True)
+                    print(f"graph {spec} seed {seed}: {e}", flush=True)
                 ok += success
-                print(f"graph {task} seed {seed}: success={success} pickup={pickup} "
+                print(f"graph {spec} seed {seed}: success={success} pickup={pickup} "
                       f"t={st:.1f}s", flush=True)
-            out[f"{task}_graph_success"] = ok
-            out[f"{task}_graph_wall_s"] = round(time.monotonic() - t0, 1)
+            out[f"{spec}_graph_success"] = ok
+            out[f"{spec}_graph_wall_s"] = round(time.monotonic() - t0, 1)
     print(json.dumps(out))
     return 0
 

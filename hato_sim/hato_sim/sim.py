@@ -30,6 +30,24 @@ DEPTH_MAX_M = 10.0
 MAX_COMMAND_INTERVAL_S = 0.1
 
 
+class SimulationDiverged(RuntimeError):
+    """MuJoCo found a non-finite or huge acceleration or velocity; the episode is lost."""
+
+
+# MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory and prints;
+# a divergence then resets mjData (time 0, every body at its model pose) and carries on, so a
+# simulation that blew up would silently continue from a teleported state. The last warning is
+# kept here instead, and Sim.step turns the reset into an error naming what diverged.
+_last_warning = {"text": ""}
+
+
+def _on_mujoco_warning(text: str) -> None:
+    _last_warning["text"] = text.strip()
+
+
+mujoco.set_mju_user_warning(_on_mujoco_warning)
+
+
 class Sim:
     """One simulated rig with one task loaded.
 
@@ -259,13 +277,31 @@ class Sim:
         m, d = self.model, self.data
         for _ in range(int(n)):
             self._servo_tick()
+            t_before = d.time
             mujoco.mj_step(m, d)
+            if d.time < t_before:  # MuJoCo reset the data after a divergence
+                raise SimulationDiverged(self._divergence(t_before))
             if d.time >= self._next_detect:
                 self._next_detect = d.time + 1.0 / DETECT_HZ
                 self.monitor.update(self.snapshot(), float(d.time))
         self._kin_stale = True
         if not np.all(np.isfinite(d.qpos)):
             raise RuntimeError("simulation diverged (non-finite state); reset it")
+
+    def _divergence(self, t: float) -> str:
+        m = self.model
+        text = _last_warning["text"] or "MuJoCo reset the simulation"
+        where = ""
+        if " DOF " in text:
+            try:
+                j = int(m.dof_jntid[int(text.split(" DOF ")[1].split(".")[0])])
+                joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+                body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.jnt_bodyid[j]))
+                where = f" (joint {joint} of body {body})"
+            except (ValueError, IndexError):
+                pass
+        return (f"simulation diverged at t={t:.3f} s{where}: {text}; reset the episode "
+                f"(task {self.task.name}, seed {self.seed})")
 
     def _sync(self) -> None:
         """Bring body poses up to the current joint positions (mj_step leaves them one step old)."""

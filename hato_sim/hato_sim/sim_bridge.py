@@ -32,7 +32,7 @@ from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_sim import fastmsg
-from hato_sim.sim import Sim
+from hato_sim.sim import Sim, SimulationDiverged
 from hato_sim.tasks import TASKS
 
 # In real-time mode one timer tick advances physics to the wall clock; it never catches up more
@@ -197,6 +197,9 @@ class SimBridge(Node):
         task = msg.task or self.sim.task.name
         init = msg.init or self.sim.init
         seed = None if int(msg.seed) < 0 else int(msg.seed)
+        self._reset_to(task, seed, init)
+
+    def _reset_to(self, task: str, seed: int | None, init: str) -> None:
         try:
             self.sim.reset(task, seed, init)
         except ValueError as e:
@@ -216,6 +219,13 @@ class SimBridge(Node):
 
     # --- the loop ------------------------------------------------------------------------------
     def tick(self) -> None:
+        try:
+            self._tick()
+        except SimulationDiverged as e:  # the episode is lost, not the rig: start it again
+            self.get_logger().error(f"{e}; resetting to seed {self.sim.seed}")
+            self._reset_to(self.sim.task.name, self.sim.seed, self.sim.init)
+
+    def _tick(self) -> None:
         if self.lockstep:
             self._lockstep_tick()
             return

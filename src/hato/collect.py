@@ -132,10 +132,13 @@ class EpisodeDriver:
         self.command(command="start", task=task, seed=int(seed))
         self.wait(lambda: self.recorder.recording, 30.0, "the recorder to start")
         start, wall0 = self.sim_time, time.monotonic()
+        episode = self.status.episode
         succeeded_at = None
         while True:
             self.ex.spin_once(timeout_sec=0.05)
             st = self.status
+            if st.episode != episode:  # the sim restarted the episode (it diverged): failed
+                break
             if st.success and succeeded_at is None:
                 succeeded_at = self.sim_time
             if succeeded_at is not None and self.sim_time - succeeded_at >= settle:

@@ -367,3 +367,21 @@ def test_the_scripted_operator_completes_the_slippery_handover_in_process(seed):
         assert sim.touch("left").max() > rig.TOUCH_CONTACT_THRESHOLD  # the receiver feels it
     finally:
         sim.close()
+
+
+def test_a_divergence_is_an_error_naming_the_body_not_a_silent_reset(tmp_path, monkeypatch):
+    from hato_sim.sim import SimulationDiverged
+
+    monkeypatch.chdir(tmp_path)
+    sim = Sim("slippery_handover", 0, camera_height=48, camera_width=64)
+    try:
+        _, v, _ = sim._free_qadr["object"]
+        sim.data.qvel[v + 4] = 1e12  # what a blow-up looks like to MuJoCo
+        with pytest.raises(SimulationDiverged, match="object_free of body object"):
+            sim.step(3)
+        assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # no log file left in the cwd
+        sim.reset("slippery_handover", 0)  # a reset brings it back
+        sim.step(5)
+        assert sim.object_poses()["object"][0][2] > 0.5
+    finally:
+        sim.close()
