@@ -301,6 +301,10 @@ def collect(task: str, episodes: int, out: Path, jobs: int = 1, init: str = "def
     ``jobs`` parallel record graphs; returns the summary over all of them."""
     from tqdm import tqdm
 
+    from hato_teleop.scripted import PLANS
+
+    if task not in PLANS:
+        raise ValueError(f"no scripted operator for task {task!r} yet; have {sorted(PLANS)}")
     if keep not in KEEP:
         raise ValueError(f"keep must be one of {KEEP}, got {keep!r}")
     if episodes < 1 or jobs < 1:
