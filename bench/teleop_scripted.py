@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 
@@ -34,6 +35,8 @@ def main() -> int:
                     help="the sim clock of the graph runs")
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "96")))
     args = ap.parse_args()
+    # SIGTERM unwinds like Ctrl-C, so a running episode stops its node processes on the way out.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     out: dict[str, object] = {"seeds": args.seeds, "clock": args.clock}
     from hato_teleop.scripted import PLANS
 

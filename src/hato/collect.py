@@ -186,6 +186,15 @@ class RecordGraph:
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
+    def last_words(self) -> str:
+        """The graph's fatal lines (a node that could not start says why), else its log path."""
+        f = getattr(self, "_log", None)
+        if f is not None and not f.closed:
+            f.flush()
+        lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines()
+                 if "FATAL" in ln or "ERROR" in ln or "error" in ln]
+        return "; ".join(lines[-3:]) or f"see {self.log_path}"
+
     def __exit__(self, *exc) -> None:
         if self.alive():
             self.proc.send_signal(signal.SIGTERM)
@@ -266,21 +275,27 @@ def worker(args: argparse.Namespace) -> int:
     seeds = [int(s) for s in args.seeds.split(",") if s]
     log = out / "logs" / f"worker{args.worker}_domain{dom}.log"
     driver = None
+    g = RecordGraph(args.task, args.init, out / "bags", log, args.clock, args.camera_height,
+                    args.camera_width, env)
     try:
-        with RecordGraph(args.task, args.init, out / "bags", log, args.clock,
-                         args.camera_height, args.camera_width, env) as g:
+        with g:
             graph.init(args=[], domain_id=dom)
             driver = EpisodeDriver(f"hato_collect_{args.worker}")
+            driver.graph.spin_until(driver.ex, lambda: driver.status is not None and
+                                    driver.recorder is not None or not g.alive(), 120.0)
+            if not g.alive():
+                raise RuntimeError(f"the record graph exited: {g.last_words()}")
             driver.wait_ready()
             for seed in seeds:
                 if not g.alive():
-                    raise RuntimeError(f"the record graph exited; see {log}")
+                    raise RuntimeError(f"the record graph exited: {g.last_words()}")
                 r = driver.play(args.task, seed, args.init, args.episode_timeout, args.settle,
                                 keep_failed=args.keep == "all", alive=g.alive)
                 print(json.dumps({"event": "episode", **asdict(r)}), flush=True)
     except Exception as e:  # noqa: BLE001 - reported to the parent, which decides
+        why = g.last_words() if log.is_file() else ""
         print(json.dumps({"event": "error", "worker": args.worker,
-                          "message": f"{e} (log: {log})"}), flush=True)
+                          "message": f"{e}; {why} (log: {log})"}), flush=True)
         return 1
     finally:
         if driver is not None:
@@ -301,10 +316,6 @@ def collect(task: str, episodes: int, out: Path, jobs: int = 1, init: str = "def
     ``jobs`` parallel record graphs; returns the summary over all of them."""
     from tqdm import tqdm
 
-    from hato_teleop.scripted import PLANS
-
-    if task not in PLANS:
-        raise ValueError(f"no scripted operator for task {task!r} yet; have {sorted(PLANS)}")
     if keep not in KEEP:
         raise ValueError(f"keep must be one of {KEEP}, got {keep!r}")
     if episodes < 1 or jobs < 1:
