@@ -108,6 +108,19 @@ class EpisodeDriver:
         if not self.graph.spin_until(self.ex, predicate, timeout):
             raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
 
+    def wait_sending(self, send, predicate, timeout: float, what: str, every: float = 2.0) -> None:
+        """Send, then send again every ``every`` seconds until ``predicate()``: a request made
+        before the other side has discovered this node would otherwise be lost (each request
+        here is safe to repeat)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            send()
+            left = deadline - time.monotonic()
+            if self.graph.spin_until(self.ex, predicate, min(every, max(left, 0.0))):
+                return
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
+
     def command(self, **fields: Any) -> None:
         msg = self.String()
         msg.data = json.dumps(fields)
@@ -125,12 +138,12 @@ class EpisodeDriver:
         before = self.status.episode
         msg = self.SimReset()
         msg.task, msg.seed, msg.init = task, int(seed), init
-        self.reset_pub.publish(msg)
-        self.wait(lambda: self.status.episode != before and self.status.seed == seed, 60.0,
-                  f"the sim to reset to seed {seed}")
+        self.wait_sending(lambda: self.reset_pub.publish(msg),
+                          lambda: self.status.episode != before and self.status.seed == seed,
+                          120.0, f"the sim to reset to seed {seed}", every=5.0)
         saved, dropped = self.recorder.episodes_saved, self.recorder.episodes_discarded
-        self.command(command="start", task=task, seed=int(seed))
-        self.wait(lambda: self.recorder.recording, 30.0, "the recorder to start")
+        self.wait_sending(lambda: self.command(command="start", task=task, seed=int(seed)),
+                          lambda: self.recorder.recording, 60.0, "the recorder to start")
         start, wall0 = self.sim_time, time.monotonic()
         episode = self.status.episode
         succeeded_at = None
@@ -151,11 +164,13 @@ class EpisodeDriver:
         success = succeeded_at is not None
         keep = success or keep_failed
         if keep:
-            self.command(command="stop", success=success)
+            self.wait_sending(lambda: self.command(command="stop", success=success),
+                              lambda: not self.recorder.recording, 60.0, "the recorder to stop")
             self.wait(lambda: self.recorder.episodes_saved > saved, 120.0, "the episode bag")
         else:
-            self.command(command="discard")
-            self.wait(lambda: self.recorder.episodes_discarded > dropped, 60.0, "the discard")
+            self.wait_sending(lambda: self.command(command="discard"),
+                              lambda: self.recorder.episodes_discarded > dropped, 60.0,
+                              "the discard")
         return EpisodeOutcome(int(seed), success, bool(st.pickup), round(self.sim_time - start, 2),
                               keep, self.recorder.path if keep else "")
 
