@@ -108,6 +108,19 @@ class EpisodeDriver:
         if not self.graph.spin_until(self.ex, predicate, timeout):
             raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
 
+    def wait_sending(self, send, predicate, timeout: float, what: str, every: float = 2.0) -> None:
+        """Send, then send again every ``every`` seconds until ``predicate()``: a request made
+        before the other side has discovered this node would otherwise be lost (each request
+        here is safe to repeat)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            send()
+            left = deadline - time.monotonic()
+            if self.graph.spin_until(self.ex, predicate, min(every, max(left, 0.0))):
+                return
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
+
     def command(self, **fields: Any) -> None:
         msg = self.String()
         msg.data = json.dumps(fields)
@@ -125,17 +138,20 @@ class EpisodeDriver:
         before = self.status.episode
         msg = self.SimReset()
         msg.task, msg.seed, msg.init = task, int(seed), init
-        self.reset_pub.publish(msg)
-        self.wait(lambda: self.status.episode != before and self.status.seed == seed, 60.0,
-                  f"the sim to reset to seed {seed}")
+        self.wait_sending(lambda: self.reset_pub.publish(msg),
+                          lambda: self.status.episode != before and self.status.seed == seed,
+                          120.0, f"the sim to reset to seed {seed}", every=5.0)
         saved, dropped = self.recorder.episodes_saved, self.recorder.episodes_discarded
-        self.command(command="start", task=task, seed=int(seed))
-        self.wait(lambda: self.recorder.recording, 30.0, "the recorder to start")
+        self.wait_sending(lambda: self.command(command="start", task=task, seed=int(seed)),
+                          lambda: self.recorder.recording, 60.0, "the recorder to start")
         start, wall0 = self.sim_time, time.monotonic()
+        episode = self.status.episode
         succeeded_at = None
         while True:
             self.ex.spin_once(timeout_sec=0.05)
             st = self.status
+            if st.episode != episode:  # the sim restarted the episode (it diverged): failed
+                break
             if st.success and succeeded_at is None:
                 succeeded_at = self.sim_time
             if succeeded_at is not None and self.sim_time - succeeded_at >= settle:
@@ -148,11 +164,13 @@ class EpisodeDriver:
         success = succeeded_at is not None
         keep = success or keep_failed
         if keep:
-            self.command(command="stop", success=success)
+            self.wait_sending(lambda: self.command(command="stop", success=success),
+                              lambda: not self.recorder.recording, 60.0, "the recorder to stop")
             self.wait(lambda: self.recorder.episodes_saved > saved, 120.0, "the episode bag")
         else:
-            self.command(command="discard")
-            self.wait(lambda: self.recorder.episodes_discarded > dropped, 60.0, "the discard")
+            self.wait_sending(lambda: self.command(command="discard"),
+                              lambda: self.recorder.episodes_discarded > dropped, 60.0,
+                              "the discard")
         return EpisodeOutcome(int(seed), success, bool(st.pickup), round(self.sim_time - start, 2),
                               keep, self.recorder.path if keep else "")
 
@@ -182,6 +200,15 @@ class RecordGraph:
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
+
+    def last_words(self) -> str:
+        """The graph's fatal lines (a node that could not start says why), else its log path."""
+        f = getattr(self, "_log", None)
+        if f is not None and not f.closed:
+            f.flush()
+        lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines()
+                 if "FATAL" in ln or "ERROR" in ln or "error" in ln]
+        return "; ".join(lines[-3:]) or f"see {self.log_path}"
 
     def __exit__(self, *exc) -> None:
         if self.alive():
@@ -263,21 +290,27 @@ def worker(args: argparse.Namespace) -> int:
     seeds = [int(s) for s in args.seeds.split(",") if s]
     log = out / "logs" / f"worker{args.worker}_domain{dom}.log"
     driver = None
+    g = RecordGraph(args.task, args.init, out / "bags", log, args.clock, args.camera_height,
+                    args.camera_width, env)
     try:
-        with RecordGraph(args.task, args.init, out / "bags", log, args.clock,
-                         args.camera_height, args.camera_width, env) as g:
+        with g:
             graph.init(args=[], domain_id=dom)
             driver = EpisodeDriver(f"hato_collect_{args.worker}")
+            driver.graph.spin_until(driver.ex, lambda: driver.status is not None and
+                                    driver.recorder is not None or not g.alive(), 120.0)
+            if not g.alive():
+                raise RuntimeError(f"the record graph exited: {g.last_words()}")
             driver.wait_ready()
             for seed in seeds:
                 if not g.alive():
-                    raise RuntimeError(f"the record graph exited; see {log}")
+                    raise RuntimeError(f"the record graph exited: {g.last_words()}")
                 r = driver.play(args.task, seed, args.init, args.episode_timeout, args.settle,
                                 keep_failed=args.keep == "all", alive=g.alive)
                 print(json.dumps({"event": "episode", **asdict(r)}), flush=True)
     except Exception as e:  # noqa: BLE001 - reported to the parent, which decides
+        why = g.last_words() if log.is_file() else ""
         print(json.dumps({"event": "error", "worker": args.worker,
-                          "message": f"{e} (log: {log})"}), flush=True)
+                          "message": f"{e}; {why} (log: {log})"}), flush=True)
         return 1
     finally:
         if driver is not None:
