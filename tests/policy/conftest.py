@@ -28,7 +28,7 @@ def tiny_config(*extra: str, preset: str = "cpu-small"):
 @pytest.fixture(scope="session")
 def mapped_dataset(tmp_path_factory):
     return synthetic.write_mapped_dataset(tmp_path_factory.mktemp("mapped") / "ds",
-                                          episodes=12, steps=40, image_size=(24, 32))
+                                          episodes=16, steps=30, image_size=(24, 32))
 
 
 @pytest.fixture(scope="session")

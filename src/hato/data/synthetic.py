@@ -207,39 +207,43 @@ def write_episode(path: Path | str, typestore: Any, spec: SynthSpec | None = Non
     return meta
 
 
-def write_mapped_dataset(out: Path | str, episodes: int = 12, steps: int = 40,
+def write_mapped_dataset(out: Path | str, episodes: int = 16, steps: int = 30,
                          image_size: tuple[int, int] = (24, 32),
                          cameras: tuple[str, ...] = rig.CAMERAS, test_fraction: float = 0.25,
                          seed: int = 0) -> Path:
     """A built dataset (no bags) whose actions are a known function of the observations.
 
-    Per episode a start state s0 and a velocity v (both 12-D) are drawn; at step t the EEF-pose
-    field reads s0 + t v, the hand joints encode v (degrees), touch and images are noise, and
-    the action is a fixed linear map of s0 + (t + 1) v (hand targets squashed into 0..1). One
-    observation therefore determines the whole future action chunk, so a policy that learns
-    drives held-out ActionMSE far below predicting the mean.
+    Per episode a latent start z (3-D) and a speed c are drawn; the EEF-pose field reads
+    A z + c t d (A and the direction d fixed), the hand joints encode c (degrees), touch and
+    images are noise, and the action is a fixed linear map of the next state (hand targets
+    squashed into 0..1). One observation therefore determines the whole future action chunk,
+    and a few episodes cover the latent space, so a policy that learns drives held-out
+    ActionMSE far below predicting the training mean.
     """
     from hato.data import build
 
     out = Path(out)
     rng = np.random.default_rng(seed)
+    maps = np.random.default_rng(12345)  # the mapping is the same for every seed
     cfg = build.BuildConfig(image_size=image_size, cameras=cameras, test_fraction=test_fraction,
                             seed=seed, subsets=(2, 4, 8))
     specs = build.field_specs(cfg)
     (out / "data").mkdir(parents=True, exist_ok=False)
-    mix = rng.normal(size=(rig.ACTION_DIM, 2 * rig.EEF_POSE_DIM)) / np.sqrt(12)
+    lift = maps.normal(size=(12, 3)) / np.sqrt(3)
+    direction = maps.normal(size=12) / np.sqrt(12)
+    mix = maps.normal(size=(rig.ACTION_DIM, 12)) / np.sqrt(12)
     hand = np.concatenate([np.arange(6, 12), np.arange(18, 24)])
     cols: dict[str, list[np.ndarray]] = {f: [] for f in specs}
     infos = []
     for e in range(episodes):
-        s0 = rng.uniform(-0.5, 0.5, size=12)
-        v = rng.uniform(-0.02, 0.02, size=12)
-        t = np.arange(steps)[:, None]
-        state = s0 + t * v
-        act = (s0 + (t + 1) * v) @ mix.T
-        act[:, hand] = 1.0 / (1.0 + np.exp(-act[:, hand]))
-        cols["eef_pose"].append(state)
-        cols["hand_joints"].append(np.tile(55.0 + 2000.0 * v, (steps, 1)))
+        z = rng.uniform(-1.0, 1.0, size=3)
+        c = rng.uniform(-1.0, 1.0)
+        t = np.arange(steps + 1)[:, None]
+        state = lift @ z + 0.05 * c * t * direction
+        act = state[1:] @ mix.T
+        act[:, hand] = 1.0 / (1.0 + np.exp(-2.0 * act[:, hand]))
+        cols["eef_pose"].append(state[:-1])
+        cols["hand_joints"].append(np.full((steps, 12), 55.0 + 40.0 * c))
         cols["touch"].append(rng.uniform(200, 400, size=(steps, 60)))
         cols["arm_joints"].append(act[:, np.r_[0:6, 12:18]])
         cols["action"].append(act)
