@@ -51,6 +51,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subset", type=int, help="train on the nested subset of this many "
                    "training episodes")
     p.add_argument("--device", default="auto", help="auto (cuda if present), cpu, cuda, cuda:1")
+    p.add_argument("--threads", type=int, help="CPU threads per process (default: the cores "
+                   "not already busy, from the load average)")
     p.add_argument("--nproc", type=int, default=1, help="DDP processes on this machine "
                    "(launched through torchrun)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -88,7 +90,8 @@ def run_train(args: argparse.Namespace) -> int:
         out = default_out(args.dataset, config.model.modality)
     path = train(config, args.dataset, out, max_steps=args.max_steps,
                  max_minutes=args.max_minutes, progress=not args.no_progress,
-                 resume=args.resume, subset=args.subset, device=args.device)
+                 resume=args.resume, subset=args.subset, device=args.device,
+                 threads=args.threads)
     if int(os.environ.get("RANK", "0")) == 0:
         meta = json.loads((path / "config.json").read_text())
         print(json.dumps({"checkpoint": str(path), **meta["metrics"]}))
@@ -149,6 +152,51 @@ def run_eval_mse(args: argparse.Namespace) -> int:
     return 0
 
 
+def register_study(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("study", help="the paper's ActionMSE studies: data size, modality",
+                       description="Train once per nested training subset (datasize) or per "
+                       "modality set (modality) with the same config and budget, then write "
+                       "OUT/study.md (table), OUT/study.json and OUT/study.png (plot).")
+    kinds = p.add_subparsers(dest="study", metavar="<study>", required=True)
+    for name, text in (("datasize", "ActionMSE against the number of demonstrations"),
+                       ("modality", "ActionMSE per modality set (the paper's ablations)")):
+        q = kinds.add_parser(name, help=text, description=text)
+        q.add_argument("--dataset", type=Path, required=True, help="dataset directory")
+        add_config_arguments(q)
+        q.add_argument("--out", type=Path, help=f"study directory (default runs/study-{name}-"
+                       "<time>)")
+        q.add_argument("--max-minutes", type=float, help="time budget of each training run")
+        q.add_argument("--max-steps", type=int, help="steps of each training run")
+        if name == "datasize":
+            q.add_argument("--sizes", help="comma-separated subset sizes (default: the "
+                           "dataset's nested subsets)")
+        else:
+            q.add_argument("--modalities", help="comma-separated modality sets (default: every "
+                           "one the dataset can feed)")
+        q.add_argument("--no-progress", action="store_true")
+        q.set_defaults(func=run_study)
+
+
+def run_study(args: argparse.Namespace) -> int:
+    from hato_policy import studies
+
+    config = config_from_args(args)
+    out = args.out or Path("runs") / f"study-{args.study}-{time.strftime('%Y%m%d-%H%M%S')}"
+    common = {"max_steps": args.max_steps, "max_minutes": args.max_minutes,
+              "progress": not args.no_progress}
+    if args.max_steps is None and args.max_minutes is None:
+        raise ValueError("give each run a budget: --max-minutes or --max-steps")
+    if args.study == "datasize":
+        sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else None
+        rows = studies.datasize_study(config, args.dataset, out, sizes=sizes, **common)
+    else:
+        mods = args.modalities.split(",") if args.modalities else None
+        rows = studies.modality_study(config, args.dataset, out, modalities=mods, **common)
+    print((out / "study.md").read_text(), end="")
+    print(json.dumps({"study": args.study, "out": str(out), "rows": rows}))
+    return 0
+
+
 EVAL_COMMANDS: list[tuple[str, Callable[[argparse._SubParsersAction], None]]] = [
     ("mse", register_eval_mse),
 ]
@@ -156,6 +204,7 @@ EVAL_COMMANDS: list[tuple[str, Callable[[argparse._SubParsersAction], None]]] = 
 
 def register(sub: argparse._SubParsersAction) -> None:
     register_train(sub)
+    register_study(sub)
     ev = sub.add_parser("eval", help="evaluate a policy checkpoint",
                         description="Evaluate a trained policy: " +
                         ", ".join(n for n, _ in EVAL_COMMANDS) + ".")

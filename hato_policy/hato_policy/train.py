@@ -60,10 +60,26 @@ def init_distributed(device: torch.device) -> Dist:
     if not torch_dist.is_initialized():
         torch_dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     local = int(os.environ.get("LOCAL_RANK", "0"))
-    if device.type == "cpu":  # share the cores between the local processes
+    if device.type == "cpu" and "OMP_NUM_THREADS" not in os.environ:  # share the cores
         local_world = int(os.environ.get("LOCAL_WORLD_SIZE", str(world)))
         torch.set_num_threads(max(1, (os.cpu_count() or 1) // local_world))
     return Dist(torch_dist.get_rank(), torch_dist.get_world_size(), local)
+
+
+def cpu_threads(requested: int | None = None) -> int:
+    """Intra-op threads for CPU training: ``requested``, else the cores not already busy.
+
+    On a shared machine, more threads than free cores make every step wait for descheduled
+    threads (measured here under load: 1.2 s per cpu-small step on one thread, 14-60 s on two).
+    """
+    if requested:
+        return int(requested)
+    cores = os.cpu_count() or 1
+    try:
+        busy = os.getloadavg()[0]
+    except OSError:
+        busy = 0.0
+    return max(1, min(torch.get_num_threads(), int(cores - busy + 0.5)))
 
 
 def pick_device(device: str, local_rank: int) -> torch.device:
@@ -175,9 +191,11 @@ class Run:
 
     def __init__(self, config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str,
                  subset: int | None, resume: Path | str | None, device: str,
-                 log: Callable[[str], None]) -> None:
+                 log: Callable[[str], None], threads: int | None = None) -> None:
         self.device = pick_device(device, int(os.environ.get("LOCAL_RANK", "0")))
         self.dist = init_distributed(self.device)
+        if self.device.type == "cpu" and (threads or not self.dist.enabled):
+            torch.set_num_threads(cpu_threads(threads))
         self.config, self.out, self.log = config, Path(out_dir), log
         self.data = load(dataset_dir)
         check_fields(config, self.data)
@@ -279,16 +297,28 @@ class Run:
 def train(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
           max_steps: int | None = None, max_minutes: float | None = None, progress: bool = True,
           resume: Path | str | None = None, subset: int | None = None, device: str = "auto",
-          log: Callable[[str], None] | None = None) -> Path:
+          log: Callable[[str], None] | None = None, threads: int | None = None) -> Path:
     """Train and return the checkpoint directory (``out_dir/checkpoint``).
 
     ``max_steps`` (total, counting resumed steps) and ``max_minutes`` bound the run; the cosine
     schedule spans ``max_steps`` (else ``train.max_steps``), shortened to what the time budget
     allows once the speed is known.
     """
+    return run_training(config, dataset_dir, out_dir, max_steps=max_steps,
+                        max_minutes=max_minutes, progress=progress, resume=resume,
+                        subset=subset, device=device, log=log, threads=threads
+                        ).out / "checkpoint"
+
+
+def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
+                 max_steps: int | None = None, max_minutes: float | None = None,
+                 progress: bool = True, resume: Path | str | None = None,
+                 subset: int | None = None, device: str = "auto",
+                 log: Callable[[str], None] | None = None, threads: int | None = None) -> Run:
+    """:func:`train`, returning the finished :class:`Run` (its policy, EMA and history)."""
     t0 = time.monotonic()
     say = log or (lambda s: print(s, file=sys.stderr))
-    run = Run(config, dataset_dir, out_dir, subset, resume, device, say)
+    run = Run(config, dataset_dir, out_dir, subset, resume, device, say, threads)
     tc, dist = config.train, run.dist
     if dist.main:
         run.out.mkdir(parents=True, exist_ok=True)
@@ -298,7 +328,8 @@ def train(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
         say(f"training {config.model.modality!r} ({config.preset or 'custom'}) on "
             f"{len(run.train_ds)} samples from {len(run.train_eps)} episodes, "
             f"{len(run.test_eps)} held out; {sum(p.numel() for p in run.policy.parameters()):,} "
-            f"parameters; {run.device}, {dist.world} process(es); mean-chunk baseline "
+            f"parameters; {run.device} ({torch.get_num_threads()} threads), {dist.world} "
+            f"process(es); mean-chunk baseline "
             f"ActionMSE {run.baseline_mse if run.baseline_mse is None else round(run.baseline_mse, 4)}")
     total = int(max_steps or tc.max_steps)
     budget_s = None if max_minutes is None else 60.0 * max_minutes
@@ -355,7 +386,6 @@ def train(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
             bar.update(1)
     if bar is not None:
         bar.close()
-    path = run.out / "checkpoint"
     if dist.main:
         if not run.history["eval_step"] or run.history["eval_step"][-1] != run.step:
             run.evaluate()
@@ -366,7 +396,7 @@ def train(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
             f"checkpoint {path}")
     if dist.enabled:
         torch_dist.barrier()
-    return path
+    return run
 
 
 def _fmt(values: list) -> str:
