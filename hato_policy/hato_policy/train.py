@@ -408,7 +408,9 @@ def _agree(dist: Dist, step: int, total: int, start_step: int, loop_t0: float, t
     stop, new_total = False, total
     if dist.main and budget_s is not None:
         now = time.monotonic()
-        left = budget_s - (now - t0) - 2.0 * eval_cost - 2.0  # room for the final eval and save
+        # Room for the final evaluation and save: twice the last one, and until one has been
+        # measured, 5 % of the budget.
+        left = budget_s - (now - t0) - max(2.0 * eval_cost, 0.05 * budget_s) - 2.0
         stop = left <= 0
         done = step - start_step
         if done >= 20 and not stop:  # the schedule ends where the budget does
@@ -429,7 +431,7 @@ def plot_curves(history: Mapping[str, list], baseline: float | None, path: Path)
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6))
     ax1.plot(history["step"], history["loss"], lw=1)
-    ax1.set(xlabel="step", ylabel="training loss (noise MSE)", yscale="log", title="loss")
+    ax1.set(xlabel="step", ylabel="training loss (denoising MSE)", yscale="log", title="loss")
     ax2.plot(history["eval_step"], history["action_mse"], "o-", label="policy (EMA)")
     if baseline is not None:
         ax2.axhline(baseline, color="gray", ls="--", label="predict training mean")

@@ -8,12 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from safetensors.torch import load_file
 
 from .conftest import TINY
 
 HERE = Path(__file__).resolve().parent
+pytestmark = pytest.mark.slow  # two torch processes each; tens of seconds on a busy machine
 
 
 def _env() -> dict[str, str]:
