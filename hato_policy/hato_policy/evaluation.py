@@ -31,8 +31,10 @@ def evaluate_mse(ckpt_path: Path | str, dataset_dir: Path | str, split: str = "t
     episodes = data.episode_ids(split)
     if not episodes:
         raise ValueError(f"dataset {data.root} has no {split!r} episodes")
-    overlap = sorted(set(episodes) & set(ck.dataset.get("train_episodes", [])))
-    if split != "train" and overlap and data.root.name == ck.dataset.get("root_name"):
+    same = data.root.name == ck.dataset.get("root_name")
+    trained = ck.dataset.get("train_episodes", []) if same else []
+    overlap = sorted(set(episodes) & set(trained))
+    if split != "train" and overlap:
         raise ValueError(f"episodes {overlap} of split {split!r} were trained on")
     ds = make_dataset(ck.config, data, episodes)
     ds.normalizer = ck.normalizer  # the model's own units
@@ -40,7 +42,9 @@ def evaluate_mse(ckpt_path: Path | str, dataset_dir: Path | str, split: str = "t
     dev = pick_device(device)
     policy = ck.build_policy().to(dev)
     mse = action_mse(policy, batch, dev)
-    train_ds = make_dataset(ck.config, data, ck.dataset.get("train_episodes") or episodes)
+    # The baseline: the mean chunk of what the model was trained on (this dataset's training
+    # split when the checkpoint comes from another dataset).
+    train_ds = make_dataset(ck.config, data, trained or data.episode_ids("train"))
     train_ds.normalizer = ck.normalizer
     base = masked_mse(mean_chunk(train_ds).expand_as(batch["action"]), batch["action"],
                       batch["action_is_pad"])
