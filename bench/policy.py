@@ -96,6 +96,8 @@ def main() -> None:
     ap.add_argument("--loader-batches", type=int, default=20)
     ap.add_argument("--infer-runs", type=int, default=20)
     ap.add_argument("--threads", type=int, help="torch threads (default: free cores)")
+    ap.add_argument("--presets", default="small,paper", help="which presets to measure "
+                    "(the other's fields are null)")
     args = ap.parse_args()
 
     from hato_policy.config import load_config
@@ -107,13 +109,15 @@ def main() -> None:
 
     torch.set_num_threads(cpu_threads(args.threads))
     torch.manual_seed(0)
-    out: dict = {}
+    out: dict = {f"{k}_{p}": None for p in ("small", "paper")
+                 for k in ("train_samples_per_s", "infer_ms")}
+    out["loader_samples_per_s_small"] = None
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         root = synthetic.write_mapped_dataset(tmp / "ds", episodes=8, steps=40,
                                               image_size=(240, 320))
         data = load(root)
-        for name in ("small", "paper"):
+        for name in args.presets.split(","):
             cfg = load_config("cpu-small" if name == "small" else "paper")
             dims = lowdim_dims(cfg, data)
             ds = make_dataset(cfg, data, data.episode_ids("train"))
@@ -126,7 +130,8 @@ def main() -> None:
             out[f"infer_ms_{name}"] = round(infer_ms(cfg, data, dims, tmp,
                                                      args.infer_runs if name == "small"
                                                      else max(3, args.infer_runs // 4)), 1)
-            print(json.dumps({name: {k: v for k, v in out.items() if k.endswith(name)}}),
+            print(json.dumps({name: {k: v for k, v in out.items() if k.endswith(name)},
+                              "load_avg_1min": round(os.getloadavg()[0], 1)}),
                   flush=True)
     out.update({"device": "cuda" if torch.cuda.is_available() else "cpu",
                 "threads": torch.get_num_threads(), "cores": os.cpu_count(),
