@@ -123,7 +123,8 @@ class DeployGraph:
         opts = roles.RoleOptions(driver="sim", task=p.task, seed=p.seeds[0], init=p.init,
                                  checkpoint=self.checkpoint, server=p.server,
                                  aggregate=self.aggregate, device=p.device,
-                                 record=bool(p.record), output_dir=p.record or "data/bags")
+                                 record=bool(p.record), output_dir=p.record or "data/bags",
+                                 clock="lockstep" if p.clock == "lockstep" else "real_time")
         return roles.build("deploy", opts)
 
     def _camera_params(self) -> dict[str, Any]:
@@ -241,7 +242,8 @@ class DeployGraph:
         episode = int(self.status.episode)
         if self.plan.record:
             self._recorder("start")
-        wall_limit = time_limit * 4 + 30.0
+        # lockstep runs at whatever speed the machine allows: give it more wall time
+        wall_limit = time_limit * (20 if self.plan.clock == "lockstep" else 4) + 30.0
         while True:
             self.spin(0.05)
             s = self.status
@@ -308,9 +310,6 @@ def _int(values: dict[str, str], key: str) -> int:
 
 # --- the whole evaluation ----------------------------------------------------------------------
 def run_eval(plan: EvalPlan, progress: bool = True) -> list[Trial]:
-    if plan.clock != "real":
-        raise ValueError("--clock lockstep needs the sim bridge's lockstep mode, which this "
-                         "version does not have; use --clock real")
     limit = plan.time_limit or TIME_LIMIT_S.get(plan.task, 30.0)
     out = Path(plan.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -456,7 +455,10 @@ def register_eval_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--init", choices=["default", "rare"], default="default")
     p.add_argument("--clock", choices=CLOCKS, default="real",
                    help="real: the sim runs in real time, so the model's latency costs what it "
-                        "would on the rig (default); lockstep: not available in this version")
+                        "would on the rig (default); lockstep: the sim advances only once the "
+                        "policy node answered each tick, each chunk is used one control step "
+                        "after its observation and predictions are seeded by step: "
+                        "deterministic, independent of the machine's speed")
     p.add_argument("--aggregate", nargs="+", default=["mean"],
                    help="one or more of mean, exp, latest, open_loop, inpaint")
     p.add_argument("--record", metavar="DIR", help="record each trial as a bag in DIR")

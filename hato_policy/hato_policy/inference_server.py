@@ -66,6 +66,9 @@ class InferenceServer(Node):
             description="seconds between status messages")).value)
         self.log_period = float(self.declare_parameter("log_period", 10.0, d(
             description="seconds between rate / latency log lines")).value)
+        self.seed_by_step = bool(self.declare_parameter("seed_by_step", False, d(
+            description="seed each prediction with its observation's step, so the same "
+                        "observations give the same chunks (the lockstep clock)")).value)
         if not (math.isfinite(status_period) and status_period > 0):
             raise ValueError(f"parameter status_period must be positive, got {status_period}")
         self.runner = runner if runner is not None else load_runner(self.checkpoint, device)
@@ -103,7 +106,8 @@ class InferenceServer(Node):
         _step, obs, prefix = ob.decode(req.payload, self.spec)
         if prefix is not None and len(prefix) >= self.runner.horizon:
             prefix = prefix[: self.runner.horizon - 1]
-        chunk = np.asarray(self.runner.predict(obs, prefix=prefix), dtype=np.float32)
+        seed = req.step if self.seed_by_step else None
+        chunk = np.asarray(self.runner.predict(obs, prefix=prefix, seed=seed), dtype=np.float32)
         req.prefix_length = 0 if prefix is None else len(prefix)
         return chunk
 

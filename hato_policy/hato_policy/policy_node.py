@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from hato import graph, rig, topics
+from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_policy import observation as ob
@@ -42,6 +42,9 @@ Float64MultiArray = get_message("std_msgs/msg/Float64MultiArray")
 DiagnosticStatus = get_message("diagnostic_msgs/msg/DiagnosticStatus")
 TaskStatus = get_message("hato_msgs/msg/TaskStatus")
 SLICES = rig.action_slices()
+# The rig state a lockstep tick consists of (every one stamped with the tick).
+STATE_TOPICS = [f(s) for s in rig.SIDES for f in (topics.arm_joint_states, topics.arm_eef_pose,
+                                                   topics.hand_joint_states, topics.hand_touch)]
 
 
 class PolicyNode(Node):
@@ -64,6 +67,11 @@ class PolicyNode(Node):
         exp_k = float(p("exp_k", 0.01, "exp aggregation: weight exp(-k * i), i = 0 oldest"))
         open_loop = int(p("open_loop_steps", 8, "open_loop: steps executed per chunk"))
         extra = int(p("inpaint_extra_steps", 1, "inpaint: prefix = latency in steps + this"))
+        self.lockstep = bool(p("lockstep", False, "answer every tick of the sim bridge's "
+                               "lockstep clock (use with use_sim_time)"))
+        self.lockstep_latency = int(p("lockstep_latency_steps", 1, "lockstep: a chunk is used "
+                                      "this many control steps after its observation (the "
+                                      "modelled inference time); the tick waits for it"))
         limits = Limits(float(p("max_joint_velocity", 1.5, "arm command speed limit (rad/s)")),
                         float(p("max_deviation", 0.5, "largest arm command distance from the "
                                 "measured joints (rad)")),
@@ -72,6 +80,8 @@ class PolicyNode(Node):
             raise ValueError(f"parameter mode must be async or sync, got {self.mode!r}")
         if aggregate not in MODES:
             raise ValueError(f"parameter aggregate must be one of {MODES}, got {aggregate!r}")
+        if self.lockstep_latency < 1:
+            raise ValueError("parameter lockstep_latency_steps must be at least 1")
         for name, v in (("rate_hz", self.rate_hz), ("command_rate_hz", command_hz)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"parameter {name} must be positive, got {v}")
@@ -93,6 +103,16 @@ class PolicyNode(Node):
         self._cmd: np.ndarray | None = None
         self._t_cmd = 0.0
         self._tick_times: deque[float] = deque(maxlen=int(max(10.0, 30.0 * self.rate_hz)))
+        # lockstep bookkeeping: the tick to answer, the next control step's sim time (ns), the
+        # chunks received but not yet due, and the last answer (re-sent on a repeated tick)
+        self.gate = lockstep.TickGate(STATE_TOPICS, self._on_tick, self._on_repeat)
+        self._tick_ns: int | None = None
+        self._tick_wall = 0.0
+        self._answered_ns = -1
+        self._next_control_ns: int | None = None
+        self._deferred: list[tuple[int, np.ndarray]] = []
+        self._arrived: set[int] = set()
+        self._answer: list[Any] = []
 
         qos = graph.topic_qos
         self.pub_obs = self.create_publisher(get_message("hato_msgs/msg/PolicyObservation"),
@@ -119,15 +139,16 @@ class PolicyNode(Node):
                                                                   topics.camera_depth(c))):
                 self.create_subscription(
                     Image, topic, lambda m, k=f"{kind}_{c}": self._images.__setitem__(
-                        k, (self._now(), m)), qos(topic))
+                        k, (self._stamp_time(m), m)), qos(topic))
         self.create_subscription(ActionChunk, topics.POLICY_ACTION_CHUNK, self.on_chunk,
                                  qos(topics.POLICY_ACTION_CHUNK))
         self.create_subscription(DiagnosticStatus, topics.POLICY_SERVER_STATUS,
                                  self.on_server_status, qos(topics.POLICY_SERVER_STATUS))
         self.create_subscription(TaskStatus, topics.SIM_TASK_STATUS, self.on_task_status,
                                  qos(topics.SIM_TASK_STATUS))
-        self.create_timer(1.0 / self.rate_hz, self.control)
-        self.create_timer(1.0 / command_hz, self.send_command)
+        if not self.lockstep:
+            self.create_timer(1.0 / self.rate_hz, self.control)
+            self.create_timer(1.0 / command_hz, self.send_command)
         self.create_timer(1.0, self.publish_status)
         self.get_logger().info(f"{self.mode} policy, {aggregate} aggregation, "
                                f"{self.rate_hz:g} Hz control, {command_hz:g} Hz commands")
@@ -144,12 +165,18 @@ class PolicyNode(Node):
             (self.get_logger().warn if warn else self.get_logger().info)(text)
             self._warned = text
 
+    def _stamp_time(self, msg: Any) -> float:
+        """When a reading counts as taken: its stamp in lockstep (simulated ticks), else now."""
+        return lockstep.stamp_ns(msg) * 1e-9 if self.lockstep else self._now()
+
     def _sub(self, typ: Any, topic: str, key: str, convert_fn: Any) -> None:
         def cb(msg: Any) -> None:
             try:
-                self.readings.set(key, convert_fn(msg), self._now())
+                self.readings.set(key, convert_fn(msg), self._stamp_time(msg))
             except (KeyError, ValueError) as e:
                 self._say(f"{topic} rejected: {e}")
+            if self.lockstep:
+                self.gate.feed(topic, lockstep.stamp_ns(msg))
 
         self.create_subscription(typ, topic, cb, graph.topic_qos(topic))
 
@@ -183,6 +210,11 @@ class PolicyNode(Node):
             self.core.counters.last_refusal = (f"chunk with {data.size} values for {n} x {d}")
             self._say(self.core.counters.last_refusal)
             return
+        if self.lockstep:  # used only when due (see _try_answer), so timing cannot matter
+            self._deferred.append((int(msg.start_step), data.reshape(n, d)))
+            self._arrived.add(int(msg.start_step))
+            self._try_answer()
+            return
         if not self.core.on_chunk(int(msg.start_step), data.reshape(n, d), self._now()):
             if self.core.counters.last_refusal:
                 self._say(self.core.counters.last_refusal)
@@ -195,6 +227,8 @@ class PolicyNode(Node):
             # readings from before the reset must not become the hold position
             self.readings.clear()
             self._images.clear()
+            self._deferred.clear()
+            self._next_control_ns = None  # the episode's first tick is a control step
             self.get_logger().info(f"new episode {ep} ({msg.task}, seed {msg.seed}): holding "
                                    "until a chunk of it arrives")
         self.episode = ep
@@ -222,9 +256,9 @@ class PolicyNode(Node):
             return None
 
     # --- the control step -----------------------------------------------------------------
-    def control(self) -> None:
+    def control(self, now: float | None = None) -> None:
         self._tick_times.append(time.monotonic())
-        now = self._now()
+        now = self._now() if now is None else now
         obs = self._observation(now) if self.spec is not None else None
         if self.mode == "sync" and obs is not None:
             self._predict_here(obs, now)
@@ -240,7 +274,7 @@ class PolicyNode(Node):
             out = Float64MultiArray()
             out.data = np.asarray(tick.command, dtype=np.float64)
             self.pub_action.publish(out)
-            self.send_command()
+            self.send_command(now)
         else:  # no fresh measurement of the rig: stop streaming targets (the drivers hold)
             self._cmd_prev = self._cmd = None
         if self.mode == "async" and obs is not None:
@@ -262,20 +296,69 @@ class PolicyNode(Node):
             return
         self.core.on_chunk(step, np.asarray(chunk), self._now())
 
-    def send_command(self) -> None:
-        """The current step's target, interpolated from the previous step's over one period."""
+    def send_command(self, now: float | None = None) -> None:
+        """The current step's target, interpolated from the previous step's over one period.
+        In lockstep every tick is answered on every command topic (empty: nothing to send)."""
+        now = self._now() if now is None else now
+        stamp = (convert.ns_to_stamp(int(round(now * 1e9))) if self.lockstep
+                 else self.get_clock().now().to_msg())
         if self._cmd is None or self._cmd_prev is None:
+            if self.lockstep:
+                self._answer = [convert.joint_state([], [], stamp=stamp)] * 4
+                for pub, m in zip([*self.pub_arm.values(), *self.pub_hand.values()],
+                                  self._answer, strict=True):
+                    pub.publish(m)
             return
-        now = self._now()
         alpha = min(max((now - self._t_cmd) * self.rate_hz, 0.0), 1.0)
         q = self._cmd_prev + alpha * (self._cmd - self._cmd_prev)
-        stamp = self.get_clock().now().to_msg()
+        answer = []
         for s in rig.SIDES:
-            self.pub_arm[s].publish(convert.joint_state(rig.arm_joint_names(s),
-                                                        q[SLICES[f"{s}_arm"]], stamp=stamp))
+            arm = convert.joint_state(rig.arm_joint_names(s), q[SLICES[f"{s}_arm"]], stamp=stamp)
             deg = rig.hand_norm_to_deg(q[SLICES[f"{s}_hand"]])
-            self.pub_hand[s].publish(convert.joint_state(rig.hand_joint_names(s),
-                                                         np.deg2rad(deg), stamp=stamp))
+            hand = convert.joint_state(rig.hand_joint_names(s), np.deg2rad(deg), stamp=stamp)
+            self.pub_arm[s].publish(arm)
+            self.pub_hand[s].publish(hand)
+            answer += [arm, hand]
+        self._answer = answer
+
+    # --- lockstep -------------------------------------------------------------------------
+    def _on_tick(self, t_ns: int) -> None:
+        self._tick_ns, self._tick_wall = t_ns, time.monotonic()
+        self._try_answer()
+
+    def _on_repeat(self, t_ns: int) -> None:
+        for pub, m in zip([self.pub_arm["left"], self.pub_hand["left"], self.pub_arm["right"],
+                           self.pub_hand["right"]], self._answer, strict=False):
+            pub.publish(m)
+        self._try_answer()  # a tick still waiting for its chunk past the timeout goes on
+
+    def _try_answer(self) -> None:
+        """Answer the pending tick: on a control step once the chunk due at it has arrived (or
+        the server has been silent for server_timeout wall seconds), else right away."""
+        t = self._tick_ns
+        if t is None or t == self._answered_ns:
+            return
+        period = int(round(1e9 / self.rate_hz))
+        if self._next_control_ns is None or t >= self._next_control_ns:
+            step = self.core.step + 1
+            due = step - self.lockstep_latency
+            waited = time.monotonic() - self._tick_wall
+            if (due in self.core._sent and due not in self._arrived
+                    and waited < self.core.server_timeout):
+                return  # on_chunk calls again
+            now = t * 1e-9
+            for start, chunk in [c for c in self._deferred if c[0] <= due]:
+                self.core.on_chunk(start, chunk, now)
+            self._deferred = [c for c in self._deferred if c[0] > due]
+            self._arrived = {s for s in self._arrived if s > due - 2 * self.core.horizon}
+            self._next_control_ns = t + period
+            self._answered_ns = t
+            self.control(now)
+            if self._cmd is None:
+                self.send_command(now)  # the empty answer
+        else:
+            self._answered_ns = t
+            self.send_command(t * 1e-9)
 
     def period_stats(self) -> dict[str, float]:
         """The control loop's wall-clock period over the last ~30 s: p99 deviation from nominal."""

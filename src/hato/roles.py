@@ -127,15 +127,16 @@ def _need_checkpoint(o: RoleOptions, role: str) -> None:
 
 def server_nodes(o: RoleOptions) -> list[NodeSpec]:
     _need_checkpoint(o, "inference-server")
+    seeded = {"seed_by_step": True} if clock_of(o) == "lockstep" else {}
     return [NodeSpec("inference_server", "hato_policy.inference_server",
-                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o)})]
+                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o), **seeded})]
 
 
 def policy_nodes(o: RoleOptions) -> list[NodeSpec]:
     """The robot side of a deployed policy; with server 'none' the model runs in it."""
     if o.server not in SERVERS:
         raise ValueError(f"server must be one of {SERVERS}, got {o.server!r}")
-    params: dict[str, Any] = {"aggregate": o.aggregate, **_time(o)}
+    params: dict[str, Any] = {"aggregate": o.aggregate, **_time(o), **_lockstep(o)}
     if o.server == "none":
         _need_checkpoint(o, "deploy")
         params.update(mode="sync", checkpoint=o.checkpoint, device=o.device)

@@ -10,7 +10,6 @@ from hato_policy.evaluate import (
     EvalPlan,
     Trial,
     choose_seeds,
-    run_eval,
     table_markdown,
     write_results,
 )
@@ -39,13 +38,6 @@ def test_bad_seed_requests_are_named():
         choose_seeds(2, set(), explicit=[3])
     with pytest.raises(ValueError, match="repeat"):
         choose_seeds(2, set(), explicit=[3, 3])
-
-
-def test_lockstep_is_refused_clearly(tmp_path):
-    plan = EvalPlan(["c"], ["mean"], "slippery_handover", [1], clock="lockstep",
-                    out=str(tmp_path))
-    with pytest.raises(ValueError, match="lockstep"):
-        run_eval(plan, progress=False)
 
 
 def test_results_are_a_table_json_and_a_plot(tmp_path):

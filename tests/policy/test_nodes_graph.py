@@ -165,3 +165,45 @@ def test_sync_mode_runs_the_model_in_the_policy_node(graph_context):
         sim.close()
     assert runner.calls >= 10  # once per step
     assert q1[5] - q0[5] > 0.05
+
+
+def _lockstep_run(steps: int) -> tuple[list[np.ndarray], int]:
+    from hato_policy.inference_server import InferenceServer
+    from hato_policy.policy_node import PolicyNode
+    from hato_sim.sim_bridge import SimBridge
+
+    sim = SimBridge(parameter_overrides=[
+        Parameter("task", value="slippery_handover"), Parameter("seed", value=5),
+        Parameter("clock", value="lockstep"), Parameter("camera_height", value=48),
+        Parameter("camera_width", value=64), Parameter("camera_names", value=["head"]),
+        Parameter("publish_depth", value=False)])
+    server = InferenceServer(runner=DriftRunner(delay=0.0), parameter_overrides=[
+        Parameter("seed_by_step", value=True)])
+    policy = PolicyNode(parameter_overrides=[
+        Parameter("lockstep", value=True), Parameter("use_sim_time", value=True),
+        Parameter("aggregate", value="mean")])
+    actions: list[np.ndarray] = []
+    sim.create_subscription(get_message("std_msgs/msg/Float64MultiArray"), topics.POLICY_ACTION,
+                            lambda m: actions.append(np.array(m.data)), 50)
+    ex = executors.SingleThreadedExecutor()
+    for n in (sim, server, policy):
+        ex.add_node(n)
+    try:
+        assert _spin(ex, lambda: len(actions) >= steps, 60.0), (len(actions), policy.state)
+        ticks = sim.ticks
+    finally:
+        ex.shutdown()
+        server.close()
+        for n in (policy, server, sim):
+            n.destroy_node()
+        sim.close()
+    return actions[:steps], ticks
+
+
+def test_lockstep_deploy_is_deterministic(graph_context):
+    a, ticks = _lockstep_run(25)
+    b, _ = _lockstep_run(25)
+    assert ticks >= 10 * 20  # the sim advanced one tick per answer, ten per control step
+    moving = np.abs(np.diff(np.array(a)[:, SL["left_arm"].start + 5])).max()
+    assert moving > 0.01  # the policy moved the wrist
+    np.testing.assert_array_equal(np.array(a), np.array(b))
