@@ -100,3 +100,15 @@ def test_lockstep_clock_reaches_the_bridge_and_every_controller():
     assert "lockstep" not in fast["quest_reader"].params and "clock" not in fast["sim_bridge"].params
     with pytest.raises(ValueError, match="lockstep clock needs the scripted source"):
         roles.build("teleop", roles.RoleOptions(clock="lockstep", source="replay"))
+
+
+def test_lockstep_deploy_puts_the_policy_node_on_the_ticks():
+    nodes = {n.name: n for n in roles.build("deploy", roles.RoleOptions(
+        checkpoint="c", clock="lockstep"))}
+    assert nodes["sim_bridge"].params["clock"] == "lockstep"
+    assert nodes["policy_node"].params["lockstep"] is True
+    assert nodes["policy_node"].params["use_sim_time"] is True
+    assert nodes["inference_server"].params["seed_by_step"] is True
+    real = {n.name: n for n in roles.build("deploy", roles.RoleOptions(checkpoint="c"))}
+    assert "lockstep" not in real["policy_node"].params
+    assert "seed_by_step" not in real["inference_server"].params
