@@ -38,6 +38,7 @@ os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from hato_policy.ensemble import MODES, TemporalEnsemble  # noqa: E402
+from hato_policy.serving import cpu_threads  # noqa: E402
 
 from hato import rig, roles, topics  # noqa: E402
 from hato_policy import observation as ob  # noqa: E402
@@ -95,10 +96,9 @@ def observation_msg(runner, dataset: Path | None, row: int = 0):
 
 
 def server_rate(ckpt: Path, dataset: Path | None, seconds: float, min_calls: int = 5) -> dict:
-    from hato_policy.runner import PolicyRunner
+    from hato_policy.serving import load_runner
 
-    runner = PolicyRunner.from_checkpoint(ckpt, device="cpu")
-    runner.warmup()
+    runner = load_runner(str(ckpt), "cpu")  # what the server loads, with its thread count
     msg, spec = observation_msg(runner, dataset)
     times = []
     t_end = time.monotonic() + seconds
@@ -218,9 +218,10 @@ def main() -> int:
         log("building a synthetic dataset for stand-in checkpoints")
         synth = synthetic_dataset(work)
         dataset = dataset or synth
-    small = args.checkpoint_small or make_checkpoint("cpu-small", dataset, work / "small", [])
+    small = args.checkpoint_small or make_checkpoint("cpu-small", dataset, work / "small",
+                                                     ["train.num_workers=0"])
     paper = args.checkpoint_paper or make_checkpoint(
-        "paper", dataset, work / "paper", ["train.batch_size=2"])
+        "paper", dataset, work / "paper", ["train.batch_size=2", "train.num_workers=0"])
     log(f"checkpoints: small {small}, paper {paper}")
 
     rate_small = server_rate(small, dataset, args.rate_seconds)
@@ -228,9 +229,9 @@ def main() -> int:
     rate_paper = server_rate(paper, dataset, args.rate_seconds, min_calls=3)
     log(f"server paper: {rate_paper}")
 
-    from hato_policy.runner import PolicyRunner
+    from hato_policy.serving import load_runner
 
-    runner = PolicyRunner.from_checkpoint(small, device="cpu")
+    runner = load_runner(str(small), "cpu")
     graph.init(args=[])
     try:
         base = jitter(None, 10.0, args.jitter_seconds / 2, list(runner.obs_fields))
@@ -270,7 +271,8 @@ def main() -> int:
         "smoothness_latest": round(smooth["latest"], 6),
         "control_jitter_p99_ms_10hz_no_server": round(base["p99_ms"], 3),
         "latency_steps": latency,
-        "trained_small": trained["small"], "replayed_steps": len(frames),
+        "checkpoints_given": trained["small"] and trained["paper"], "replayed_steps": len(frames),
+        "threads": cpu_threads(),
     }
     print(json.dumps(result))
     return 0

@@ -62,6 +62,8 @@ class InferenceServer(Node):
         device = str(self.declare_parameter("device", "auto", d(
             description="torch device: auto (cuda when present, else cpu), cpu, cuda, cuda:1")
         ).value)
+        threads = int(self.declare_parameter("threads", 0, d(
+            description="torch CPU threads (0: half the cores, at least one)")).value)
         status_period = float(self.declare_parameter("status_period", 1.0, d(
             description="seconds between status messages")).value)
         self.log_period = float(self.declare_parameter("log_period", 10.0, d(
@@ -71,7 +73,8 @@ class InferenceServer(Node):
                         "observations give the same chunks (the lockstep clock)")).value)
         if not (math.isfinite(status_period) and status_period > 0):
             raise ValueError(f"parameter status_period must be positive, got {status_period}")
-        self.runner = runner if runner is not None else load_runner(self.checkpoint, device)
+        self.runner = (runner if runner is not None
+                       else load_runner(self.checkpoint, device, threads))
         self.spec = ob.ObservationSpec.of(self.runner)
         self.device = str(getattr(self.runner, "device", device))
         self.names = action_names()

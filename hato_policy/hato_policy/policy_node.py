@@ -56,6 +56,7 @@ class PolicyNode(Node):
         aggregate = p("aggregate", "mean", f"temporal ensemble: one of {list(MODES)}")
         checkpoint = p("checkpoint", "", "checkpoint directory (sync mode)")
         device = p("device", "auto", "torch device in sync mode")
+        threads = int(p("threads", 0, "torch CPU threads in sync mode (0: half the cores)"))
         self.rate_hz = float(p("rate_hz", rig.CONTROL_RATE_HZ, "control rate (Hz)"))
         command_hz = float(p("command_rate_hz", 50.0, "joint target rate to the rig (Hz)"))
         server_timeout = float(p("server_timeout", 1.0, "no chunk for this long (s): the "
@@ -87,7 +88,7 @@ class PolicyNode(Node):
                 raise ValueError(f"parameter {name} must be positive, got {v}")
         self.runner = runner
         if self.mode == "sync" and self.runner is None:
-            self.runner = load_runner(checkpoint, device)
+            self.runner = load_runner(checkpoint, device, threads)
         self.spec: ob.ObservationSpec | None = None
         horizon = 16
         if self.runner is not None:

@@ -9,6 +9,7 @@ most once.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections import deque
@@ -134,12 +135,27 @@ class InferenceWorker:
             self.publish(req, chunk, dt)
 
 
-def load_runner(checkpoint: str, device: str = "auto") -> Any:
+def cpu_threads(requested: int = 0) -> int:
+    """Torch CPU threads for inference: ``requested``, or (0) half the cores, at least one.
+
+    The server shares the machine with the sim, the policy node and the drivers; torch's default
+    (every core) makes its OpenMP workers spin against them, and on a busy 2-core machine one
+    chunk of the cpu-small model then took 7-35 s instead of 0.2-0.6 s with one thread."""
+    if requested < 0:
+        raise ValueError(f"threads must be >= 0, got {requested}")
+    return requested or max(1, (os.cpu_count() or 2) // 2)
+
+
+def load_runner(checkpoint: str, device: str = "auto", threads: int = 0) -> Any:
     """A warmed-up :class:`hato_policy.runner.PolicyRunner` (imported here so that nodes which
-    never load a model never import torch)."""
+    never load a model never import torch), with ``cpu_threads(threads)`` torch threads."""
     if not checkpoint:
         raise ValueError("parameter checkpoint is empty: give a checkpoint directory")
+    import torch
+
     from hato_policy.runner import PolicyRunner
+
+    torch.set_num_threads(cpu_threads(threads))
 
     runner = PolicyRunner.from_checkpoint(checkpoint, device=device)
     runner.warmup()
