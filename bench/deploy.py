@@ -4,10 +4,11 @@
    observation decoded from a PolicyObservation message (what the server does per chunk), on this
    CPU: chunks per second (capacity, not offered load), median of the per-call times.
 2. Jitter: the deploy graph in separate processes -- sim bridge (real time, the checkpoint's
-   cameras), inference server with the cpu-small checkpoint (predicting continuously, so it keeps
-   a core busy), policy node at 10 Hz and then at 30 Hz -- and the policy node's own measure of
-   its wall-clock period (p99 of |period - nominal| over the run, from /policy/status). The same
-   graph without the server is the baseline.
+   cameras at its image size), inference server with the cpu-small checkpoint (predicting
+   continuously, so it keeps a core busy), policy node at 10 Hz and then at 30 Hz -- and the
+   policy node's own measure of its wall-clock period (p99 of |period - nominal| over the run,
+   from /policy/status). Baselines in the same run: the graph without the server, and the
+   server at nice 0 instead of its default nice 5.
 3. Smoothness: the recorded observations of a dataset episode, replayed through the async loop
    offline (the server takes the newest observation when free, its chunk arrives L control steps
    later, L the measured cpu-small latency at 10 Hz), once per aggregation mode with the same
@@ -113,7 +114,8 @@ def server_rate(ckpt: Path, dataset: Path | None, seconds: float, min_calls: int
 
 
 # --- 2. jitter ----------------------------------------------------------------------------------
-def jitter(ckpt: Path | None, rate_hz: float, seconds: float, fields: list[str]) -> dict:
+def jitter(ckpt: Path | None, rate_hz: float, seconds: float, fields: list[str],
+           image_size: tuple[int, int], server_nice: int = 5) -> dict:
     """Run sim bridge (+ server) + policy node for ``seconds``; the policy node's period stats."""
     from hato import graph
     from hato.graph.msgs import get_message
@@ -127,7 +129,10 @@ def jitter(ckpt: Path | None, rate_hz: float, seconds: float, fields: list[str])
         for spec in roles.build("deploy", opts):
             extra: dict = {}
             if spec.name == "sim_bridge":
-                extra = ({"camera_names": cams} if cams else {"cameras": False})
+                extra = ({"camera_names": cams, "camera_height": image_size[0],
+                          "camera_width": image_size[1]} if cams else {"cameras": False})
+            if spec.name == "inference_server":
+                extra = {"nice": server_nice}
             if spec.name == "policy_node":
                 extra = {"rate_hz": float(rate_hz)}
             procs.append(subprocess.Popen(spec.command(sys.executable, extra=extra),
@@ -233,13 +238,16 @@ def main() -> int:
 
     runner = load_runner(str(small), "cpu")
     graph.init(args=[])
+    fields, size = list(runner.obs_fields), tuple(runner.image_size)
     try:
-        base = jitter(None, 10.0, args.jitter_seconds / 2, list(runner.obs_fields))
+        base = jitter(None, 10.0, args.jitter_seconds / 2, fields, size)
         log(f"jitter 10 Hz, no server: {base}")
-        j10 = jitter(small, 10.0, args.jitter_seconds, list(runner.obs_fields))
-        log(f"jitter 10 Hz, server busy: {j10}")
-        j30 = jitter(small, 30.0, args.jitter_seconds, list(runner.obs_fields))
-        log(f"jitter 30 Hz, server busy: {j30}")
+        j10_nice0 = jitter(small, 10.0, args.jitter_seconds, fields, size, server_nice=0)
+        log(f"jitter 10 Hz, server busy at nice 0: {j10_nice0}")
+        j10 = jitter(small, 10.0, args.jitter_seconds, fields, size)
+        log(f"jitter 10 Hz, server busy (nice 5, the default): {j10}")
+        j30 = jitter(small, 30.0, args.jitter_seconds, fields, size)
+        log(f"jitter 30 Hz, server busy (nice 5): {j30}")
     finally:
         graph.shutdown()
 
@@ -270,6 +278,8 @@ def main() -> int:
         "smoothness_inpaint": round(smooth["inpaint"], 6),
         "smoothness_latest": round(smooth["latest"], 6),
         "control_jitter_p99_ms_10hz_no_server": round(base["p99_ms"], 3),
+        "control_jitter_p99_ms_10hz_server_nice0": round(j10_nice0["p99_ms"], 3),
+        "server_chunks_in_jitter_runs": [j10_nice0["chunks"], j10["chunks"], j30["chunks"]],
         "latency_steps": latency,
         "checkpoints_given": trained["small"] and trained["paper"], "replayed_steps": len(frames),
         "threads": cpu_threads(),

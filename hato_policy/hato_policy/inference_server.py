@@ -13,6 +13,7 @@ robot PC). Its checkpoint, observation spec, rate and latency go to /policy/serv
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -64,6 +65,12 @@ class InferenceServer(Node):
         ).value)
         threads = int(self.declare_parameter("threads", 0, d(
             description="torch CPU threads (0: half the cores, at least one)")).value)
+        nice = int(self.declare_parameter("nice", 5, d(
+            description="raise this process's nice value by this much, so that on a shared "
+                        "machine the control loop and the drivers run first (0: leave it)")
+        ).value)
+        if nice > 0:
+            os.nice(nice)
         status_period = float(self.declare_parameter("status_period", 1.0, d(
             description="seconds between status messages")).value)
         self.log_period = float(self.declare_parameter("log_period", 10.0, d(

@@ -59,7 +59,8 @@ def _graph(runner, aggregate, server_timeout=1.0):
         Parameter("task", value="slippery_handover"), Parameter("seed", value=3),
         Parameter("camera_height", value=48), Parameter("camera_width", value=64),
         Parameter("camera_names", value=["head"]), Parameter("publish_depth", value=False)])
-    server = InferenceServer(runner=runner) if runner is not None else None
+    server = (InferenceServer(runner=runner, parameter_overrides=[Parameter("nice", value=0)])
+              if runner is not None else None)
     policy = PolicyNode(parameter_overrides=[Parameter("aggregate", value=aggregate),
                                              Parameter("server_timeout", value=server_timeout)])
     return sim, server, policy
@@ -178,7 +179,7 @@ def _lockstep_run(steps: int) -> tuple[list[np.ndarray], int]:
         Parameter("camera_width", value=64), Parameter("camera_names", value=["head"]),
         Parameter("publish_depth", value=False)])
     server = InferenceServer(runner=DriftRunner(delay=0.0), parameter_overrides=[
-        Parameter("seed_by_step", value=True)])
+        Parameter("seed_by_step", value=True), Parameter("nice", value=0)])
     policy = PolicyNode(parameter_overrides=[
         Parameter("lockstep", value=True), Parameter("use_sim_time", value=True),
         Parameter("aggregate", value="mean")])
