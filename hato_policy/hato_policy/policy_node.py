@@ -97,6 +97,8 @@ class PolicyNode(Node):
                                      exp_k, min(open_loop, horizon), extra)
         self.readings = ob.RigReadings()
         self._images: dict[str, tuple[float, Any]] = {}  # raw image messages, decoded on use
+        self._raw: dict[str, tuple[float, Any, Any, str]] = {}  # newest state messages
+        self._converted: dict[str, Any] = {}  # key -> the message last converted
         self.episode: int | None = None
         self.state = "starting"
         self._warned = ""
@@ -171,11 +173,10 @@ class PolicyNode(Node):
         return lockstep.stamp_ns(msg) * 1e-9 if self.lockstep else self._now()
 
     def _sub(self, typ: Any, topic: str, key: str, convert_fn: Any) -> None:
+        """Keep the newest message; it is converted only when a step uses it (the rig sends
+        eight state topics at 100 Hz, the control loop reads them at 10 Hz)."""
         def cb(msg: Any) -> None:
-            try:
-                self.readings.set(key, convert_fn(msg), self._stamp_time(msg))
-            except (KeyError, ValueError) as e:
-                self._say(f"{topic} rejected: {e}")
+            self._raw[key] = (self._stamp_time(msg), msg, convert_fn, topic)
             if self.lockstep:
                 self.gate.feed(topic, lockstep.stamp_ns(msg))
 
@@ -228,11 +229,23 @@ class PolicyNode(Node):
             # readings from before the reset must not become the hold position
             self.readings.clear()
             self._images.clear()
+            self._raw.clear()
             self._deferred.clear()
             self._next_control_ns = None  # the episode's first tick is a control step
             self.get_logger().info(f"new episode {ep} ({msg.task}, seed {msg.seed}): holding "
                                    "until a chunk of it arrives")
         self.episode = ep
+
+    def _refresh(self) -> None:
+        """Convert the state messages that arrived since the last step."""
+        for key, (t, msg, fn, topic) in list(self._raw.items()):
+            if self._converted.get(key) is msg:
+                continue
+            self._converted[key] = msg
+            try:
+                self.readings.set(key, fn(msg), t)
+            except (KeyError, ValueError) as e:
+                self._say(f"{topic} rejected: {e}")
 
     def _measured(self, now: float) -> np.ndarray | None:
         for s in rig.SIDES:
@@ -260,6 +273,7 @@ class PolicyNode(Node):
     def control(self, now: float | None = None) -> None:
         self._tick_times.append(time.monotonic())
         now = self._now() if now is None else now
+        self._refresh()
         obs = self._observation(now) if self.spec is not None else None
         if self.mode == "sync" and obs is not None:
             self._predict_here(obs, now)
