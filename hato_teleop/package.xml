@@ -14,7 +14,6 @@
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>hato_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>pinocchio</exec_depend>
   <exec_depend>hato_sim</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 
