@@ -13,6 +13,7 @@ robot PC). Its checkpoint, observation spec, rate and latency go to /policy/serv
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -62,13 +63,25 @@ class InferenceServer(Node):
         device = str(self.declare_parameter("device", "auto", d(
             description="torch device: auto (cuda when present, else cpu), cpu, cuda, cuda:1")
         ).value)
+        threads = int(self.declare_parameter("threads", 0, d(
+            description="torch CPU threads (0: half the cores, at least one)")).value)
+        nice = int(self.declare_parameter("nice", 5, d(
+            description="raise this process's nice value by this much, so that on a shared "
+                        "machine the control loop and the drivers run first (0: leave it)")
+        ).value)
+        if nice > 0:
+            os.nice(nice)
         status_period = float(self.declare_parameter("status_period", 1.0, d(
             description="seconds between status messages")).value)
         self.log_period = float(self.declare_parameter("log_period", 10.0, d(
             description="seconds between rate / latency log lines")).value)
+        self.seed_by_step = bool(self.declare_parameter("seed_by_step", False, d(
+            description="seed each prediction with its observation's step, so the same "
+                        "observations give the same chunks (the lockstep clock)")).value)
         if not (math.isfinite(status_period) and status_period > 0):
             raise ValueError(f"parameter status_period must be positive, got {status_period}")
-        self.runner = runner if runner is not None else load_runner(self.checkpoint, device)
+        self.runner = (runner if runner is not None
+                       else load_runner(self.checkpoint, device, threads))
         self.spec = ob.ObservationSpec.of(self.runner)
         self.device = str(getattr(self.runner, "device", device))
         self.names = action_names()
@@ -103,7 +116,8 @@ class InferenceServer(Node):
         _step, obs, prefix = ob.decode(req.payload, self.spec)
         if prefix is not None and len(prefix) >= self.runner.horizon:
             prefix = prefix[: self.runner.horizon - 1]
-        chunk = np.asarray(self.runner.predict(obs, prefix=prefix), dtype=np.float32)
+        seed = req.step if self.seed_by_step else None
+        chunk = np.asarray(self.runner.predict(obs, prefix=prefix, seed=seed), dtype=np.float32)
         req.prefix_length = 0 if prefix is None else len(prefix)
         return chunk
 
