@@ -44,20 +44,22 @@ class Logger:
 
     def log(self, message: str, level: int, *, throttle_duration_sec: float | None = None,
             once: bool = False, skip_first: bool = False) -> bool:
+        """Print one line. ``once``, ``throttle_duration_sec`` and ``skip_first`` act per call
+        site (the file and line that called the logger), as in rclpy: two different warnings
+        never silence each other."""
         if level < self.get_effective_level():
             return False
-        key = (level, str(message)) if once else (level, "throttle", throttle_duration_sec)
-        now = time.monotonic()
-        if once or throttle_duration_sec:
+        key = _call_site() if (once or throttle_duration_sec or skip_first) else None
+        if key is not None:
+            now = time.monotonic()
             last = self._last.get(key)
             if once and last is not None:
                 return False
             if throttle_duration_sec and last is not None and now - last < throttle_duration_sec:
                 return False
-            if skip_first and last is None:
-                self._last[key] = now
-                return False
             self._last[key] = now
+            if skip_first and last is None:
+                return False
         name = next(k for k, v in LEVELS.items() if v == level)
         with _lock:
             print(f"[{name}] [{time.time():.9f}] [{self.name}]: {message}", file=sys.stderr,
@@ -80,6 +82,14 @@ class Logger:
 
     def fatal(self, message: str, **kw) -> bool:
         return self.log(message, LEVELS["FATAL"], **kw)
+
+
+def _call_site() -> tuple[str, int]:
+    """File and line of the first frame outside this module (the logger's caller)."""
+    frame = sys._getframe(1)
+    while frame is not None and frame.f_code.co_filename == __file__:
+        frame = frame.f_back
+    return ("?", 0) if frame is None else (frame.f_code.co_filename, frame.f_lineno)
 
 
 def get_logger(name: str) -> Logger:
