@@ -28,6 +28,9 @@ DEPTH_MAX_M = 10.0
 # The arm setpoint follows each new command over the interval since the previous command (a
 # servoJ-like lookahead), never faster than the rated joint speed.
 MAX_COMMAND_INTERVAL_S = 0.1
+# A joint found further than this outside its range after a physics step counts as a limit event
+# (it is put back either way; MuJoCo's soft limits let joints through by micro-radians routinely).
+LIMIT_COUNT_RAD = 1e-4
 
 
 class Sim:
@@ -99,6 +102,7 @@ class Sim:
             raise RuntimeError("scene must list the arm servos contiguously (left then right)")
         self._pos_slice = slice(int(pos[0]), int(pos[0]) + n)
         self._vel_slice = slice(int(vel[0]), int(vel[0]) + n)
+        self._setup_limits()
         self._camera_id = {c: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c)
                            for c in rig.CAMERAS}
         if min(self._camera_id.values()) < 0:
@@ -130,6 +134,46 @@ class Sim:
                 raise RuntimeError(f"task {task.name} has no body {b!r}")
             self._free_qadr[b] = (int(m.jnt_qposadr[m.body_jntadr[bid]]),
                                   int(m.jnt_dofadr[m.body_jntadr[bid]]), bid)
+
+    def _setup_limits(self) -> None:
+        """Index arrays for :meth:`_enforce_limits`: every arm and hand joint (PIPs included)."""
+        m = self.model
+        arm_q = np.concatenate([self._arm_qadr[s] for s in rig.SIDES])
+        arm_v = np.concatenate([self._arm_vadr[s] for s in rig.SIDES])
+        hand_j = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for s in rig.SIDES
+                  for n in (*rig.hand_joint_names(s), *(f"{s}_hand_{f}_pip"
+                                                        for f in rig.FINGERS[:4]))]
+        hand_q = np.array([m.jnt_qposadr[j] for j in hand_j])
+        hand_v = np.array([m.jnt_dofadr[j] for j in hand_j])
+        self._arm_lim_q, self._arm_lim_v = arm_q, arm_v
+        self._arm_vmax = np.tile(rig.ARM_MAX_VELOCITY, 2)
+        self._lim_q = np.concatenate([arm_q, hand_q])
+        self._lim_v = np.concatenate([arm_v, hand_v])
+        self._lim_lo = np.concatenate([np.tile(rig.ARM_LOWER, 2), m.jnt_range[hand_j, 0]])
+        self._lim_hi = np.concatenate([np.tile(rig.ARM_UPPER, 2), m.jnt_range[hand_j, 1]])
+        self.limit_events = {"arm_speed": 0, "joint_range": 0}  # physics steps that were cut
+
+    def _enforce_limits(self, arm_q_before: np.ndarray) -> None:
+        """What the real rig guarantees whatever it is sent: no arm joint faster than its rated
+        speed (over the step and at its end), and no arm or hand joint outside its range (joint
+        limits in MuJoCo are soft and let a slammed finger through by degrees)."""
+        d = self.data
+        qa, va, vmax = self._arm_lim_q, self._arm_lim_v, self._arm_vmax
+        q, v = d.qpos[qa], d.qvel[va]
+        reach = vmax * self._dt
+        q_ok = np.clip(q, arm_q_before - reach, arm_q_before + reach)
+        v_ok = np.clip(v, -vmax, vmax)
+        if np.any(q_ok != q) or np.any(v_ok != v):
+            self.limit_events["arm_speed"] += 1
+            d.qpos[qa], d.qvel[va] = q_ok, v_ok
+        q, lo, hi = d.qpos[self._lim_q], self._lim_lo, self._lim_hi
+        below, above = q < lo, q > hi
+        if below.any() or above.any():
+            if np.any(q < lo - LIMIT_COUNT_RAD) or np.any(q > hi + LIMIT_COUNT_RAD):
+                self.limit_events["joint_range"] += 1
+            v = d.qvel[self._lim_v]
+            d.qpos[self._lim_q] = np.clip(q, lo, hi)
+            d.qvel[self._lim_v] = np.where((below & (v < 0)) | (above & (v > 0)), 0.0, v)
 
     def _is_descendant(self, body: int, root: int) -> bool:
         m = self.model
@@ -259,7 +303,9 @@ class Sim:
         m, d = self.model, self.data
         for _ in range(int(n)):
             self._servo_tick()
+            arm_q = d.qpos[self._arm_lim_q]
             mujoco.mj_step(m, d)
+            self._enforce_limits(arm_q)
             if d.time >= self._next_detect:
                 self._next_detect = d.time + 1.0 / DETECT_HZ
                 self.monitor.update(self.snapshot(), float(d.time))

@@ -33,6 +33,21 @@ def _param(node: Node, name: str, default: Any, text: str) -> Any:
     return node.declare_parameter(name, default, ParameterDescriptor(description=text)).value
 
 
+REFUSAL_LOG_PERIOD_S = 1.0  # each (command, reason) is logged at most this often
+
+
+def refusal_reason(error: Exception, q: np.ndarray | None) -> str:
+    """A short, stable name for why a command was refused (the key refusals are counted by)."""
+    if isinstance(error, KeyError):
+        return "missing joint"
+    if q is not None and not np.all(np.isfinite(q)):
+        return "non-finite position"
+    text = str(error)
+    if "positions" in text or "values" in text:
+        return "wrong number of positions"
+    return "invalid"
+
+
 def camera_frame_id(camera: str) -> str:
     return f"{camera}_color_optical_frame"
 
@@ -89,6 +104,8 @@ class SimBridge(Node):
         # --- subscriptions: exactly the rig's command rows ----------------------------------
         self.last_arm_cmd: dict[str, float | None] = {s: None for s in rig.SIDES}
         self.commands_received = {s: 0 for s in rig.SIDES}
+        self.refused: dict[tuple[str, str], int] = {}  # (command, reason) -> count
+        self._refusal_logged: dict[tuple[str, str], tuple[float, int]] = {}
         for spec in topics.RIG_COMMAND_TOPICS:
             side = spec.name.strip("/").split("_")[0]
             cb = (self._arm_callback(side) if spec.name == topics.arm_joint_command(side)
@@ -113,12 +130,12 @@ class SimBridge(Node):
         names = rig.arm_joint_names(side)
 
         def on_arm(msg: Any) -> None:
+            q = None
             try:
                 q = convert.joint_positions(msg, names)
                 self.sim.set_arm_targets(side, q)
             except (KeyError, ValueError) as e:
-                self.get_logger().warning(f"{side} arm command rejected: {e}",
-                                          throttle_duration_sec=1.0)
+                self._refuse(f"{side} arm", e, q)
                 return
             self.last_arm_cmd[side] = self.sim.sim_time
             self.commands_received[side] += 1
@@ -129,13 +146,27 @@ class SimBridge(Node):
         names = rig.hand_joint_names(side)
 
         def on_hand(msg: Any) -> None:
+            q = None
             try:
-                self.sim.set_hand_targets(side, convert.joint_positions(msg, names))
+                q = convert.joint_positions(msg, names)
+                self.sim.set_hand_targets(side, q)
             except (KeyError, ValueError) as e:
-                self.get_logger().warning(f"{side} hand command rejected: {e}",
-                                          throttle_duration_sec=1.0)
+                self._refuse(f"{side} hand", e, q)
 
         return on_hand
+
+    def _refuse(self, command: str, error: Exception, q: np.ndarray | None) -> None:
+        """Count a refused command by its reason and log it: each (command, reason) at most once
+        per REFUSAL_LOG_PERIOD_S, with how many of that kind were refused since the last line."""
+        key = (command, refusal_reason(error, q))
+        self.refused[key] = n = self.refused.get(key, 0) + 1
+        now = time.monotonic()
+        last_t, last_n = self._refusal_logged.get(key, (-np.inf, 0))
+        if now - last_t < REFUSAL_LOG_PERIOD_S:
+            return
+        self._refusal_logged[key] = (now, n)
+        since = f" ({n - last_n} since the last report, {n} in all)" if last_n else ""
+        self.get_logger().warning(f"{command} command rejected, {key[1]}: {error}{since}")
 
     def on_reset(self, msg: Any) -> None:
         task = msg.task or self.sim.task.name

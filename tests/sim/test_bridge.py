@@ -160,6 +160,32 @@ def test_bridge_arm_holds_when_commands_stop(graph_context):
         node.destroy_node()
 
 
+def test_bridge_logs_and_counts_refused_commands_per_reason(graph_context, capsys):
+    from hato_sim.sim_bridge import SimBridge
+
+    node = SimBridge(parameter_overrides=[
+        Parameter("real_time", value=False), Parameter("cameras", value=False)])
+    try:
+        arm, hand = rig.arm_joint_names("left"), rig.hand_joint_names("right")
+        node._arm_callback("left")(convert.joint_state(arm, [np.nan] * 6))
+        # another command and reason straight after: not swallowed by the first one's throttle
+        node._hand_callback("right")(convert.joint_state(hand[:5], np.zeros(5)))
+        node._arm_callback("left")(convert.joint_state([], np.zeros(4)))
+        for _ in range(5):  # repeats of one reason within the period: counted, logged once
+            node._arm_callback("left")(convert.joint_state(arm, [np.inf] * 6))
+        assert node.refused == {("left arm", "non-finite position"): 6,
+                                ("right hand", "missing joint"): 1,
+                                ("left arm", "wrong number of positions"): 1}
+        err = capsys.readouterr().err
+        assert err.count("left arm command rejected, non-finite position") == 1
+        assert err.count("right hand command rejected, missing joint") == 1
+        assert err.count("left arm command rejected, wrong number of positions") == 1
+        assert node.commands_received["left"] == 0
+    finally:
+        node.close()
+        node.destroy_node()
+
+
 def test_bridge_rejects_bad_parameters(graph_context):
     from hato_sim.sim_bridge import SimBridge
 
