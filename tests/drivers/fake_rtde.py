@@ -24,13 +24,19 @@ class FakeClock:
 
 
 class FakeRTDEReceive:
+    """``fail["getActualQ"] = exc`` makes that call raise; ``q_length`` truncates the reading."""
+
     def __init__(self, q0) -> None:
         self.q = np.asarray(q0, dtype=float).copy()
         self.qd = np.zeros(6)
         self.tcp_pose = np.array([0.3, -0.1, 0.4, 0.0, 0.0, np.pi / 2])
+        self.fail: dict[str, BaseException] = {}
+        self.q_length: int | None = None
 
     def getActualQ(self):  # noqa: N802 (ur_rtde's names)
-        return self.q.tolist()
+        if "getActualQ" in self.fail:
+            raise self.fail["getActualQ"]
+        return self.q.tolist()[: self.q_length]
 
     def getActualQd(self):  # noqa: N802
         return self.qd.tolist()
@@ -53,17 +59,25 @@ class FakeRTDEControl:
         self.stop_calls = 0
         self.movej_calls: list[tuple] = []
         self.refuse_servo = False
+        self.fail: dict[str, BaseException] = {}  # method name -> exception it raises
+
+    def _maybe_fail(self, name: str) -> None:
+        if name in self.fail:
+            raise self.fail[name]
 
     def initPeriod(self):  # noqa: N802
+        self._maybe_fail("initPeriod")
         return time.monotonic() if self.clock is None else self.clock()
 
     def waitPeriod(self, t_start):  # noqa: N802
+        self._maybe_fail("waitPeriod")
         if self.clock is None:
             time.sleep(max(0.0, t_start + self.period - time.monotonic()))
         else:
             self.clock.t = max(self.clock.t, t_start + self.period)
 
     def servoJ(self, q, speed, acceleration, time, lookahead_time, gain):  # noqa: N802
+        self._maybe_fail("servoJ")
         if self.refuse_servo:
             return False
         with self.lock:

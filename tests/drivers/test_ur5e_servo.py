@@ -56,7 +56,7 @@ def test_nothing_is_sent_without_a_command_stream():
 
 
 def test_servoj_gets_the_authors_parameters_and_follows_the_newest_target():
-    servo, ctrl, recv, clock, events = make()
+    servo, ctrl, recv, clock, events = make(max_joint_velocity=math.pi)
     target = Q0 + 0.001
     stream(servo, target, n=3)
     assert servo.state == ArmState.SERVOING and events[0][0] == "started"
@@ -155,10 +155,125 @@ def test_refused_servoj_latches_a_fault_and_stops():
     assert servo.state == ArmState.FAULT and ctrl.stop_calls == 1
     assert events[-1][0] == "fault"
     ctrl.refuse_servo = False
-    stream(servo, Q0, n=5)
+    with pytest.raises(CommandRejected, match="in fault"):
+        stream(servo, Q0, n=5)
+    for _ in range(10):
+        servo.cycle()
     assert ctrl.servo_calls == []  # a fault is not cleared by commands
     with pytest.raises(RuntimeError, match="fault"):
         servo.move_to_reset()
+
+
+def _fail_getactualq(ctrl, recv):
+    recv.fail["getActualQ"] = RuntimeError("RTDE receive connection lost")
+
+
+def _short_getactualq(ctrl, recv):
+    recv.q_length = 5
+
+
+def _nan_getactualq(ctrl, recv):
+    recv.q = recv.q * np.nan
+
+
+def _fail(method):
+    def inject(ctrl, recv):
+        ctrl.fail[method] = RuntimeError(f"{method}: RTDE control connection lost")
+    return inject
+
+
+def _break_limits(ctrl, recv, servo):
+    servo.config.max_joint_velocity = None  # the limits code itself raises (TypeError)
+
+
+@pytest.mark.parametrize("inject, match", [
+    (_fail("initPeriod"), "initPeriod"),
+    (_fail_getactualq, "RTDE receive connection lost"),
+    (_short_getactualq, "5 values, expected 6"),
+    (_nan_getactualq, "non-finite"),
+    (_fail("servoJ"), "servoJ"),
+    (_fail("waitPeriod"), "waitPeriod"),
+    (_break_limits, "TypeError"),
+])
+def test_every_failure_of_the_loop_stops_the_servo_and_latches_a_fault(inject, match):
+    servo, ctrl, recv, clock, events = make()
+    stream(servo, Q0 + 0.001, n=3)
+    assert servo.state == ArmState.SERVOING
+    stop = threading.Event()
+    thread = threading.Thread(target=servo.run, args=(stop,), daemon=True)
+    if inject is _break_limits:
+        inject(ctrl, recv, servo)
+    else:
+        inject(ctrl, recv)
+    thread.start()  # its first cycle meets the failure (the last command is still fresh)
+    thread.join(timeout=10)
+    assert not thread.is_alive()  # the loop ended by itself: a fault, not the stop event
+    assert not stop.is_set()
+    assert servo.state == ArmState.FAULT and servo.stats.faults == 1
+    assert ctrl.stop_calls == 1  # servoStop was sent
+    kind, text = events[-1]
+    assert kind == "fault" and match in text and match in servo.fault_reason
+    n_sent = len(ctrl.servo_calls)
+    with pytest.raises(CommandRejected, match="in fault"):
+        servo.submit(Q0)
+    assert servo.stats.refused_in_fault == 1
+    servo.cycle()
+    assert len(ctrl.servo_calls) == n_sent
+
+
+def test_a_fault_is_left_only_by_clear_fault_then_a_fresh_stream():
+    servo, ctrl, recv, clock, events = make()
+    stream(servo, Q0 + 0.001, n=3)
+    recv.q_length = 3
+    servo.cycle()
+    assert servo.state == ArmState.FAULT
+    recv.q_length = None
+    assert servo.clear_fault() and events[-1][0] == "fault_cleared"
+    assert not servo.clear_fault()  # nothing left to clear
+    assert servo.state == ArmState.IDLE
+    n_sent = len(ctrl.servo_calls)
+    servo.submit(Q0)
+    servo.cycle()
+    assert len(ctrl.servo_calls) == n_sent  # one command is not a stream
+    stream(servo, Q0, n=3)
+    assert servo.state == ArmState.SERVOING and len(ctrl.servo_calls) > n_sent
+
+
+def test_a_failure_when_servoing_starts_latches_a_fault():
+    servo, ctrl, recv, clock, events = make()
+    recv.q_length = 2
+    with pytest.raises(CommandRejected, match="cannot start servoing"):
+        stream(servo, Q0, n=3)
+    assert servo.state == ArmState.FAULT and ctrl.servo_calls == []
+
+
+def test_failing_servostop_and_movej_are_reported_with_the_fault():
+    servo, ctrl, recv, clock, events = make()
+    stream(servo, Q0, n=3)
+    ctrl.fail["servoJ"] = RuntimeError("gone")
+    ctrl.fail["servoStop"] = RuntimeError("also gone")
+    ctrl.servoStop = lambda a=10.0: ctrl._maybe_fail("servoStop")
+    servo.cycle()
+    assert servo.state == ArmState.FAULT and "servoStop failed too" in servo.fault_reason
+    servo, ctrl, recv, clock, events = make()
+    ctrl.moveJ = lambda *a, **k: (_ for _ in ()).throw(RuntimeError("moveJ timed out"))
+    assert not servo.move_to_reset()
+    assert servo.state == ArmState.FAULT and "moveJ timed out" in servo.fault_reason
+
+
+def test_hardware_default_joint_speed_is_conservative_and_may_be_raised_to_rated():
+    assert ServoConfig().max_joint_velocity == 1.0
+    ServoConfig(max_joint_velocity=math.pi).validate()
+    with pytest.raises(ValueError, match="max_joint_velocity"):
+        ServoConfig(max_joint_velocity=math.pi + 0.01).validate()
+    servo, ctrl, *_ = make()
+    far = Q0 + 0.5
+    stream(servo, far, n=3, gap_cycles=1)
+    for _ in range(20):
+        servo.submit(far)
+        servo.cycle()
+    qs = np.array([c[0] for c in ctrl.servo_calls])
+    assert np.abs(np.diff(qs, axis=0)).max() <= 1.0 / 500 + 1e-12
 
 
 def test_move_to_reset_is_slow_and_goes_to_the_rig_reset_pose():

@@ -10,7 +10,11 @@ in tests against a fake robot. Nothing reaches ``servoJ`` unchecked:
   per joint, and never more than ``max_tracking_error`` from the measured position;
 * if no target arrives for ``watchdog_timeout_s`` the arm is stopped (``servoStop``) and holds; it
   resumes only after ``resume_after`` fresh targets arrive, each within the watchdog time of the
-  previous one, starting again from the measured position.
+  previous one, starting again from the measured position;
+* any failure inside the loop (an exception from ``initPeriod``, ``getActualQ``, ``servoJ`` or the
+  limits code, a measurement of the wrong length or a non-finite one, a refused ``servoJ``) stops
+  the servo (``servoStop``) and latches a fault: every command is refused until
+  :meth:`ArmServo.clear_fault` (or a restart of the driver).
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ LOOKAHEAD_RANGE = (0.03, 0.2)
 GAIN_RANGE = (100.0, 2000.0)
 MAX_FREQUENCY_HZ = 500.0  # e-series RTDE rate
 MAX_RESET_SPEED = 1.0  # rad/s: "slow" is enforced, not just advised
+# Default joint speed cap of the sent targets: conservative for a first day on a real arm. The
+# max_joint_velocity parameter may raise it up to the rated speed (rig.ARM_MAX_VELOCITY, pi rad/s).
+DEFAULT_MAX_JOINT_VELOCITY = 1.0  # rad/s
 
 
 class CommandRejected(ValueError):
@@ -43,7 +50,7 @@ class ArmState(StrEnum):
     IDLE = "idle"  # no command stream yet (or after a reset move)
     SERVOING = "servoing"
     HOLDING = "holding"  # stopped by the watchdog, waiting for a fresh command stream
-    FAULT = "fault"  # the controller refused a command; needs a restart of the driver
+    FAULT = "fault"  # the loop failed or the controller refused a command; needs clear_fault
     RESETTING = "resetting"
 
 
@@ -58,7 +65,7 @@ class ServoConfig:
     speed: float = 0.5  # servoJ speed/acceleration: not used by the controller, but required
     acceleration: float = 0.5
     watchdog_timeout_s: float = 0.1
-    max_joint_velocity: float = float(rig.ARM_MAX_VELOCITY.min())  # rad/s, every joint
+    max_joint_velocity: float = DEFAULT_MAX_JOINT_VELOCITY  # rad/s, every joint
     max_tracking_error: float = 0.5  # rad, the authors' per-step safety clip
     resume_after: int = 3
     reset_speed: float = 0.3  # rad/s for move_to_reset
@@ -112,6 +119,8 @@ class ServoStats:
     rate_limited_cycles: int = 0
     watchdog_stops: int = 0
     overruns: int = 0
+    faults: int = 0
+    refused_in_fault: int = 0  # commands refused because a fault is latched
     events: deque[str] = field(default_factory=lambda: deque(maxlen=100))  # newest kinds
 
 
@@ -143,6 +152,7 @@ class ArmServo:
         self._streak = 0
         self._last_sent: np.ndarray | None = None
         self._stop_time = -math.inf
+        self.fault_reason: str | None = None
 
     # --- input ------------------------------------------------------------------------------
     def submit(self, positions: Sequence[float], names: Sequence[str] = ()) -> np.ndarray:
@@ -154,6 +164,10 @@ class ArmServo:
             raise
         now = self.clock()
         with self._lock:
+            if self.state == ArmState.FAULT:
+                self.stats.refused_in_fault += 1
+                raise CommandRejected(f"{self.side} arm is in fault ({self.fault_reason}); "
+                                      "commands are refused until the fault is cleared")
             fresh = now - self._last_arrival <= self.config.watchdog_timeout_s
             self._streak = self._streak + 1 if fresh else 1
             self._last_arrival = now
@@ -184,29 +198,53 @@ class ArmServo:
         return clipped
 
     def _start_servo_locked(self) -> None:
-        self._last_sent = np.asarray(self.receive.getActualQ(), dtype=float)
+        try:
+            q = self._measured_q()
+        except Exception as e:  # noqa: BLE001 - whatever the robot link raised: stop and say so
+            self._fault_locked(f"cannot start servoing: {type(e).__name__}: {e}")
+            raise CommandRejected(f"{self.side} arm: {self.fault_reason}") from e
+        self._last_sent = q
         previous = self.state
         self.state = ArmState.SERVOING
         self._event("resumed" if previous == ArmState.HOLDING else "started",
                     f"{self.side} arm following joint commands")
 
+    def _measured_q(self) -> np.ndarray:
+        """The measured joints; ValueError for a reading of the wrong length or a non-finite one
+        (never used to build a command)."""
+        q = np.asarray(self.receive.getActualQ(), dtype=float).reshape(-1)
+        if q.shape != (rig.ARM_DOF,):
+            raise ValueError(f"getActualQ returned {q.size} values, expected {rig.ARM_DOF}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"non-finite joint measurement {q.tolist()}")
+        return q
+
     def _event(self, kind: str, text: str) -> None:
         self.stats.events.append(kind)
         if self.on_event is not None:
-            self.on_event(kind, text)
+            try:
+                self.on_event(kind, text)
+            except Exception:  # noqa: BLE001 - a failing reporter must not stop the safety path
+                pass
 
     # --- the loop -----------------------------------------------------------------------------
     def cycle(self) -> np.ndarray | None:
-        """One servo period inside initPeriod/waitPeriod; returns the command sent, if any."""
-        t_start = self.control.initPeriod()
-        began = self.clock()
+        """One servo period inside initPeriod/waitPeriod; returns the command sent, if any.
+
+        Never raises: any failure in the period stops the servo and latches a fault."""
         try:
-            return self._cycle_body()
-        finally:
-            self.stats.cycles += 1
-            self.control.waitPeriod(t_start)
-            if self.clock() - began > 1.5 * self.config.period:
-                self.stats.overruns += 1
+            t_start = self.control.initPeriod()
+            began = self.clock()
+            try:
+                return self._cycle_body()
+            finally:
+                self.stats.cycles += 1
+                self.control.waitPeriod(t_start)
+                if self.clock() - began > 1.5 * self.config.period:
+                    self.stats.overruns += 1
+        except Exception as e:  # noqa: BLE001 - any failure of the loop must stop the arm
+            self.fault(f"servo loop failed: {type(e).__name__}: {e}")
+            return None
 
     def _cycle_body(self) -> np.ndarray | None:
         cfg = self.config
@@ -219,16 +257,19 @@ class ArmServo:
                 return None
             target = self._target
             last = self._last_sent
-        q_meas = np.asarray(self.receive.getActualQ(), dtype=float)
+        try:
+            q_meas = self._measured_q()
+        except ValueError as e:  # a bad measurement: never build a command on it
+            self.fault(str(e))
+            return None
         step = cfg.max_joint_velocity * cfg.period
         cmd = last + np.clip(target - last, -step, step)
         if np.any(np.abs(target - last) > step):
             self.stats.rate_limited_cycles += 1
         cmd = np.clip(cmd, q_meas - cfg.max_tracking_error, q_meas + cfg.max_tracking_error)
         cmd = np.clip(cmd, rig.ARM_LOWER, rig.ARM_UPPER)
-        if not np.all(np.isfinite(cmd)):  # a non-finite measurement: never send it on
-            with self._lock:
-                self._fault_locked(f"non-finite joint measurement {q_meas.tolist()}")
+        if cmd.shape != (rig.ARM_DOF,) or not np.all(np.isfinite(cmd)):
+            self.fault(f"limits produced an invalid command {cmd.tolist()}")
             return None
         ok = self.control.servoJ(
             cmd.tolist(), cfg.speed, cfg.acceleration, cfg.dt, cfg.lookahead_time, cfg.gain
@@ -252,25 +293,59 @@ class ArmServo:
         self._event("watchdog", f"{self.side} arm: no joint command for "
                     f"{(now - self._last_arrival) * 1000:.0f} ms, holding (servoStop)")
 
+    def fault(self, why: str) -> None:
+        """Stop servoing and latch a fault (from any thread)."""
+        with self._lock:
+            self._fault_locked(why)
+
     def _fault_locked(self, why: str) -> None:
+        if self.state == ArmState.FAULT:
+            return  # latched already: the first reason stands
         try:
             self.control.servoStop()
-        finally:
-            self.state = ArmState.FAULT
-            self._event("fault", f"{self.side} arm: {why}")
+        except Exception as e:  # noqa: BLE001 - report it with the fault, stay in fault
+            why = f"{why}; servoStop failed too: {type(e).__name__}: {e}"
+        self.state = ArmState.FAULT
+        self.fault_reason = why
+        self._streak = 0
+        self.stats.faults += 1
+        self._event("fault", f"{self.side} arm: {why}")
+
+    def clear_fault(self) -> bool:
+        """Leave a latched fault (the operator has checked the arm); servoing starts again only
+        after a fresh command stream, from the measured position. False if there was no fault."""
+        with self._lock:
+            if self.state != ArmState.FAULT:
+                return False
+            was = self.fault_reason
+            self.state, self.fault_reason, self._streak = ArmState.IDLE, None, 0
+            self._last_arrival = -math.inf
+        self._event("fault_cleared", f"{self.side} arm: fault cleared (was: {was}); waiting for "
+                    "a fresh command stream")
+        return True
 
     def run(self, stop: threading.Event) -> None:
-        """Run cycles until ``stop`` is set, then stop servoing."""
-        while not stop.is_set():
-            self.cycle()
-        self.hold()
+        """Run cycles until ``stop`` is set (then stop servoing) or a fault is latched (the loop
+        ends; :meth:`clear_fault` and a new ``run`` continue)."""
+        try:
+            while not stop.is_set() and self.state != ArmState.FAULT:
+                self.cycle()
+        except BaseException as e:  # not even KeyboardInterrupt leaves the arm servoing
+            self.fault(f"servo loop stopped: {type(e).__name__}: {e}")
+            raise
+        if self.state != ArmState.FAULT:
+            self.hold()
 
     def hold(self) -> None:
         """Stop servoing now (shutdown, or before another motion)."""
         with self._lock:
             if self.state == ArmState.SERVOING:
-                self.control.servoStop()
                 self.state = ArmState.IDLE
+                self._streak = 0
+                try:
+                    self.control.servoStop()
+                except Exception as e:  # noqa: BLE001
+                    self._fault_locked(f"servoStop failed: {type(e).__name__}: {e}")
             self._streak = 0
 
     # --- reset move ---------------------------------------------------------------------------
@@ -287,12 +362,18 @@ class ArmServo:
             self._streak = 0
         self._event("reset", f"{self.side} arm moving to the reset pose at "
                     f"{self.config.reset_speed} rad/s")
-        ok = self.control.moveJ(q.tolist(), self.config.reset_speed, self.config.reset_acceleration)
+        try:
+            ok = self.control.moveJ(q.tolist(), self.config.reset_speed,
+                                    self.config.reset_acceleration)
+        except Exception as e:  # noqa: BLE001 - the arm must not be left to guess
+            ok, why = False, f"moveJ to the reset pose failed: {type(e).__name__}: {e}"
+        else:
+            why = "moveJ to the reset pose failed"
         with self._lock:
-            self.state = ArmState.IDLE if ok is not False else ArmState.FAULT
             self._streak = 0  # commands sent during the move do not count as a fresh stream
-        if ok is False:
-            self._event("fault", f"{self.side} arm: moveJ to the reset pose failed")
+            self.state = ArmState.IDLE
+            if ok is False:
+                self._fault_locked(why)
         return ok is not False
 
     # --- observation --------------------------------------------------------------------------
