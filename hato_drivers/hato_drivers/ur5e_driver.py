@@ -3,6 +3,11 @@
 Run: ``python -m hato_drivers.ur5e_driver --ros-args -p side:=left -p robot_ip:=192.168.1.101
 -r __node:=left_ur5e_driver``. The servo loop runs in its own thread (``initPeriod/waitPeriod``
 keep its timing); commands arrive on the executor and only set the newest target.
+
+Any failure of the servo loop stops the arm (``servoStop``) and latches a fault: it is logged and
+published on ``/diagnostics`` (level ERROR), and every command is refused until an empty message
+on ``/<side>_arm/clear_fault`` (``hato topic pub /left_arm/clear_fault std_msgs/msg/Empty``) or a
+restart of the driver.
 """
 
 from __future__ import annotations
@@ -16,9 +21,11 @@ import numpy as np
 from hato import graph, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
+from hato_drivers import diagnostics
 from hato_drivers.interfaces import ur5e_topics
 from hato_drivers.ur5e.servo import (
     ArmServo,
+    ArmState,
     CommandRejected,
     ServoConfig,
     connect_rtde,
@@ -52,7 +59,8 @@ class Ur5eDriver(Node):
                                             "hold (servoStop) after this long without a "
                                             "command (s)")),
             max_joint_velocity=float(_param(self, "max_joint_velocity", d.max_joint_velocity,
-                                            "per-joint speed limit of the sent targets (rad/s)")),
+                                            "per-joint speed limit of the sent targets (rad/s); "
+                                            "may be raised up to the rated pi")),
             max_tracking_error=float(_param(self, "max_tracking_error", d.max_tracking_error,
                                             "targets never lead the measured joints by more "
                                             "than this (rad)")),
@@ -89,13 +97,21 @@ class Ur5eDriver(Node):
             PoseStamped, io.publishes[1], graph.topic_qos(io.publishes[1]))
         self.sub_cmd = self.create_subscription(
             JointState, io.subscribes[0], self.on_command, graph.topic_qos(io.subscribes[0]))
+        self.pub_diag = self.create_publisher(
+            get_message(topics.spec(topics.DIAGNOSTICS).type), topics.DIAGNOSTICS,
+            graph.topic_qos(topics.DIAGNOSTICS))
+        clear = topics.arm_clear_fault(side)
+        self.sub_clear = self.create_subscription(
+            get_message(topics.spec(clear).type), clear, self.on_clear_fault,
+            graph.topic_qos(clear))
+        self._status_changed = threading.Event()
         if do_reset:
             self.servo.move_to_reset()
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self.servo.run, args=(self._stop,),
-                                        name=f"{side}_ur5e_servo", daemon=True)
-        self._thread.start()
+        self._thread: threading.Thread | None = None
+        self._start_servo_thread()
         self.timer = self.create_timer(1.0 / state_rate, self.publish_state)
+        self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
         self._reported = (0, 0)
         self.stats_timer = self.create_timer(5.0, self.report_stats)
         self.get_logger().info(
@@ -112,9 +128,16 @@ class Ur5eDriver(Node):
                     f"the controller's TCP offset is {offset.tolist()}: eef_pose will be that TCP, "
                     "not the tool flange (set the TCP to zero for hato)")
 
+    def _start_servo_thread(self) -> None:
+        self._thread = threading.Thread(target=self.servo.run, args=(self._stop,),
+                                        name=f"{self.side}_ur5e_servo", daemon=True)
+        self._thread.start()
+
     def _on_event(self, kind: str, text: str) -> None:
+        """Servo events (from the servo thread): log now, publish from the executor."""
         log = self.get_logger()
         (log.error if kind == "fault" else log.warning if kind == "watchdog" else log.info)(text)
+        self._status_changed.set()
 
     def on_command(self, msg: Any) -> None:
         try:
@@ -122,7 +145,39 @@ class Ur5eDriver(Node):
         except CommandRejected as e:
             self.get_logger().warning(f"joint command rejected: {e}", throttle_duration_sec=1.0)
 
+    def on_clear_fault(self, _msg: Any) -> None:
+        """Leave a latched fault; the servo loop starts again and waits for a fresh stream."""
+        if not self.servo.clear_fault():
+            self.get_logger().info(f"{self.side} arm: clear_fault received, but no fault is "
+                                   "latched")
+            return
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)  # the faulted loop has ended (or ends now)
+        if not self._stop.is_set():
+            self._start_servo_thread()
+        self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        """The arm's state on /diagnostics: ERROR with the reason while a fault is latched."""
+        self._status_changed.clear()
+        servo, s = self.servo, self.servo.stats
+        state = servo.state
+        if state == ArmState.FAULT:
+            level, text = diagnostics.ERROR, f"fault: {servo.fault_reason}"
+        elif state == ArmState.HOLDING:
+            level, text = diagnostics.WARN, "holding: no fresh command stream (watchdog)"
+        else:
+            level, text = diagnostics.OK, state.value
+        self.pub_diag.publish(diagnostics.status_array(
+            f"{self.get_name()}: {self.side} UR5e", level, text,
+            {"state": state.value, "fault": servo.fault_reason or "", "faults": s.faults,
+             "refused_in_fault": s.refused_in_fault, "watchdog_stops": s.watchdog_stops,
+             "rejected": s.rejected, "overruns": s.overruns},
+            hardware_id=f"ur5e_{self.side}", stamp=self.get_clock().now().to_msg()))
+
     def publish_state(self) -> None:
+        if self._status_changed.is_set():
+            self.publish_diagnostics()
         try:
             r = self.servo.read()
         except ValueError as e:
@@ -152,7 +207,8 @@ class Ur5eDriver(Node):
         if self._stop.is_set():
             return
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
         self.servo.hold()
         for obj, name in ((self.control, "stopScript"), (self.control, "disconnect"),
                           (self.receive, "disconnect")):

@@ -17,7 +17,8 @@ class TopicSpec:
     name: str
     type: str  # "pkg/msg/Type"
     qos: str  # a profile name known to hato.graph.qos.profile()
-    group: str  # who publishes it: rig (drivers or sim), teleop, sim, policy, recorder, system
+    group: str  # who publishes it: rig (drivers or sim), driver (hardware drivers only), teleop,
+    # sim, policy, recorder, system
     recorded: bool
     description: str
 
@@ -44,6 +45,10 @@ def arm_joint_command(side: str) -> str:
 
 def arm_eef_command(side: str) -> str:
     return f"/{side}_arm/eef_command"
+
+
+def arm_clear_fault(side: str) -> str:
+    return f"/{side}_arm/clear_fault"
 
 
 def hand_joint_states(side: str) -> str:
@@ -83,6 +88,7 @@ def quest_input(side: str) -> str:
 
 
 CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
 SIM_TASK_STATUS = "/sim/task_status"
 SIM_RESET = "/sim/reset"
 SIM_OBJECTS = "/sim/objects"
@@ -109,6 +115,8 @@ def _build() -> tuple[TopicSpec, ...]:
                       f"{s} UR5e joint targets (rad) that the driver or sim follows"))
         add(TopicSpec(arm_eef_command(s), "geometry_msgs/msg/PoseStamped", "state", "teleop",
                       False, f"{s} UR5e tool pose target for onboard IK (eef mode)"))
+        add(TopicSpec(arm_clear_fault(s), "std_msgs/msg/Empty", "state", "system", False,
+                      f"clear a latched fault of the {s} UR5e driver (after checking the arm)"))
         add(TopicSpec(hand_joint_command(s), "sensor_msgs/msg/JointState", "state", "teleop",
                       True, f"{s} Ability Hand joint targets (rad, hato.rig order)"))
         add(TopicSpec(quest_pose(s), "geometry_msgs/msg/PoseStamped", "state", "teleop", True,
@@ -124,6 +132,8 @@ def _build() -> tuple[TopicSpec, ...]:
                       f"{c} camera intrinsics"))
     add(TopicSpec(CLOCK, "rosgraph_msgs/msg/Clock", "clock", "sim", False,
                   "simulated time, followed by nodes with use_sim_time"))
+    add(TopicSpec(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "latched", "driver", False,
+                  "hardware driver health: faults, holds, stale command streams"))
     add(TopicSpec(SIM_TASK_STATUS, "hato_msgs/msg/TaskStatus", "latched", "sim", True,
                   "task, seed, pickup and success of the current sim episode"))
     add(TopicSpec(SIM_RESET, "hato_msgs/msg/SimReset", "state", "system", False,

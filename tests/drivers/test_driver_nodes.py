@@ -14,7 +14,7 @@ from fake_ability_hand import SimulatedAbilityHand
 from fake_realsense import make_fake_rs
 from fake_rtde import FakeRTDEControl, FakeRTDEReceive
 
-from hato import rig, topics
+from hato import graph, rig, topics
 from hato.graph import Node, Parameter, convert, executors
 from hato.graph.msgs import get_message
 
@@ -77,7 +77,7 @@ def test_ur5e_driver_publishes_state_follows_commands_and_holds_on_silence(graph
     ex.add_node(node)
     ex.add_node(probe)
     try:
-        assert {p.topic_name for p in node.publishers} == {st, pose}
+        assert {p.topic_name for p in node.publishers} == {st, pose, topics.DIAGNOSTICS}
         assert spin_until(ex, lambda: len(probe.got[st]) >= 5 and probe.got[pose])
         js = probe.got[st][-1]
         assert list(js.name) == rig.arm_joint_names("right")
@@ -107,13 +107,62 @@ def test_ur5e_driver_publishes_state_follows_commands_and_holds_on_silence(graph
         pub.publish(bad)
         spin_until(ex, lambda: node.servo.stats.rejected >= 1, timeout=2.0)
         assert node.servo.stats.rejected >= 1
-        # silence: the watchdog stops the arm within ~100 ms
-        t_silent = time.monotonic()
-        assert spin_until(ex, lambda: ctrl.stop_calls >= 1, timeout=2.0)
-        assert time.monotonic() - t_silent < 0.5
+        # silence: the watchdog stops the arm (its timing is tested on a simulated clock)
+        assert spin_until(ex, lambda: ctrl.stop_calls >= 1, timeout=10.0)
         assert node.servo.state.value == "holding"
         with ctrl.lock:
             assert all(np.all(np.isfinite(c[0])) for c in ctrl.servo_calls)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+
+
+def test_ur5e_driver_publishes_a_fault_refuses_commands_until_cleared(graph_context):
+    from hato_drivers.diagnostics import ERROR, OK, level_of
+    from hato_drivers.ur5e_driver import Ur5eDriver
+
+    q0 = rig.arm_reset_rad("left")
+    recv = FakeRTDEReceive(q0)
+    ctrl = FakeRTDEControl(None, recv)
+    node = Ur5eDriver(control=ctrl, receive=recv, parameter_overrides=params(side="left"))
+    probe = Probe({topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray"})
+    Empty = get_message("std_msgs/msg/Empty")  # noqa: N806
+    clear = topics.arm_clear_fault("left")
+    clear_pub = probe.create_publisher(Empty, clear, graph.topic_qos(clear))
+    ex = executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(probe)
+    names = rig.arm_joint_names("left")
+    pub = probe.publisher(topics.arm_joint_command("left"))
+    last = [0.0]
+
+    def send():
+        if time.monotonic() - last[0] > 0.01:
+            pub.publish(convert.joint_state(names, q0 + 0.01))
+            last[0] = time.monotonic()
+
+    def latest_level():
+        got = probe.got[topics.DIAGNOSTICS]
+        return level_of(got[-1].status[0]) if got else None
+
+    try:
+        assert spin_until(ex, lambda: node.servo.state.value == "servoing", step=send, timeout=10)
+        recv.q_length = 4  # the robot link starts sending short readings
+        assert spin_until(ex, lambda: latest_level() == ERROR, step=send, timeout=10)
+        status = probe.got[topics.DIAGNOSTICS][-1].status[0]
+        assert "4 values, expected 6" in status.message
+        assert node.servo.state.value == "fault" and ctrl.stop_calls >= 1
+        assert not node._thread.is_alive()
+        recv.q_length = None
+        n_sent = len(ctrl.servo_calls)
+        assert spin_until(ex, lambda: node.servo.stats.refused_in_fault >= 3, step=send)
+        assert len(ctrl.servo_calls) == n_sent  # nothing reached the robot while in fault
+        clear_pub.publish(Empty())
+        assert spin_until(ex, lambda: node.servo.state.value == "servoing", step=send,
+                          timeout=10)
+        assert spin_until(ex, lambda: latest_level() == OK, step=send)
+        assert len(ctrl.servo_calls) > n_sent
     finally:
         ex.shutdown()
         node.destroy_node()
