@@ -4,7 +4,10 @@ Run: ``python -m hato_drivers.ability_hand_driver --ros-args -p side:=left
 -p port:=/dev/hato_left_hand -r __node:=left_ability_hand_driver``. Each timer tick sends the
 newest target and reads the reply; a good reply is published as the hand's joint state (radians
 of the hardware degrees, rotator positive; effort = motor current in A for reply variants 1 and 3)
-and its 30 touch values. A bad reply is counted and dropped: nothing is published for it.
+and its 30 touch values. A bad reply is counted and dropped: nothing is published for it. When no
+command arrives for ``command_timeout`` the hand holds the position it was last measured at (not
+the last target) until the next command; that, and a hand that stops answering, is logged and
+published on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from typing import Any
 from hato import graph, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
+from hato_drivers import diagnostics
 from hato_drivers.ability_hand import protocol
 from hato_drivers.ability_hand.client import (
     HandClient,
@@ -57,6 +61,9 @@ class AbilityHandDriver(Node):
                                "wait this long for a reply (s); below 1/rate"))
         silent = float(_param(self, "unresponsive_after", 0.5,
                               "report the hand as not answering after this long (s)"))
+        command_timeout = float(_param(self, "command_timeout", 0.5,
+                                       "after this long without a command (s) hold the "
+                                       "measured position instead of the last target"))
         start_at_reset = bool(_param(self, "start_at_reset", True,
                                      "command the reset pose until the first target arrives "
                                      "(false: send nothing, and read nothing, until then)"))
@@ -67,6 +74,9 @@ class AbilityHandDriver(Node):
                              f"got {timeout}")
         if variant not in protocol.REPLY_LENGTH:
             raise ValueError(f"reply_variant must be 1, 2 or 3, got {variant}")
+        if not math.isfinite(command_timeout) or command_timeout <= 0:
+            raise ValueError(f"command_timeout must be a positive time in s, got "
+                             f"{command_timeout}")
         if not 0 <= address <= 0xFF:
             raise ValueError(f"address must be one byte (0..255), got {address}")
         if baud != protocol.BAUD_RATE:
@@ -83,7 +93,8 @@ class AbilityHandDriver(Node):
         initial = (rig.hand_norm_to_deg(rig.HAND_RESET_NORM) if start_at_reset else None)
         self.client = HandClient(
             serial_port, address=address, reply_variant=variant, byte_stuffing=stuffing,
-            reply_timeout_s=timeout, unresponsive_after_s=silent, initial_target_deg=initial)
+            reply_timeout_s=timeout, unresponsive_after_s=silent, initial_target_deg=initial,
+            command_timeout_s=command_timeout)
 
         self.names = rig.hand_joint_names(side)
         io = ability_hand_topics(side)
@@ -95,6 +106,9 @@ class AbilityHandDriver(Node):
             self._touch_type, io.publishes[1], graph.topic_qos(io.publishes[1]))
         self.sub_cmd = self.create_subscription(
             JointState, io.subscribes[0], self.on_command, graph.topic_qos(io.subscribes[0]))
+        self.pub_diag = self.create_publisher(
+            get_message(topics.spec(topics.DIAGNOSTICS).type), topics.DIAGNOSTICS,
+            graph.topic_qos(topics.DIAGNOSTICS))
         if variant == 3:
             self.get_logger().warning("reply variant 3 carries no touch: touch is not published")
         self._reported_drops = 0
@@ -127,6 +141,14 @@ class AbilityHandDriver(Node):
                 f"{self.client.unresponsive_after_s} s; last error: {res.error})")
         elif res.event == "recovered":
             self.get_logger().info(f"{self.side} hand is answering again")
+        if res.command_event == "stale":
+            self.get_logger().warning(
+                f"{self.side} hand: no command for {self.client.command_timeout_s:g} s, holding "
+                "the measured position")
+        elif res.command_event == "resumed":
+            self.get_logger().info(f"{self.side} hand: commands resumed")
+        if res.event or res.command_event:
+            self.publish_diagnostics()
         r = res.reading
         if r is None:
             return
@@ -140,6 +162,20 @@ class AbilityHandDriver(Node):
             msg.sensors_per_finger = rig.TOUCH_PER_FINGER
             msg.values = [int(v) for v in r.touch]
             self.pub_touch.publish(msg)
+
+    def publish_diagnostics(self) -> None:
+        c, s = self.client, self.client.stats
+        if not c.responsive:
+            level, text = diagnostics.ERROR, "not answering"
+        elif c.holding:
+            level, text = diagnostics.WARN, "command stream stale: holding the measured position"
+        else:
+            level, text = diagnostics.OK, "ok"
+        self.pub_diag.publish(diagnostics.status_array(
+            f"{self.get_name()}: {self.side} Ability Hand", level, text,
+            {"responsive": c.responsive, "holding": c.holding, "stale_holds": s.stale_holds,
+             "sent": s.sent, "good": s.good, **{f"dropped_{k}": v for k, v in s.dropped.items()}},
+            hardware_id=f"ability_hand_{self.side}", stamp=self.get_clock().now().to_msg()))
 
     def _reopen(self) -> bool:
         """Try to open the port again (at most every REOPEN_S); True when the link is back."""

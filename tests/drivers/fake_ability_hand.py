@@ -57,7 +57,8 @@ class SimulatedAbilityHand:
 
     # --- control from the test ---------------------------------------------------------------
     def queue_faults(self, *faults: str) -> None:
-        """Apply faults to the next replies: 'checksum', 'short', 'silent' or 'ok'."""
+        """Apply faults to the next replies: 'checksum', 'short', 'misaligned' (the reply rotated
+        by one byte: its checksum still passes), 'silent' or 'ok'."""
         with self._lock:
             self.faults.extend(faults)
 
@@ -127,6 +128,8 @@ class SimulatedAbilityHand:
             reply = bytes(reply)
         elif fault == "short":
             reply = reply[: len(reply) // 2]
+        elif fault == "misaligned":
+            reply = reply[1:] + reply[:1]
         # stuffed: a short reply is a whole frame whose content is too short
         out = p.stuff(reply) if self.byte_stuffing else reply
         os.write(self._master, out)

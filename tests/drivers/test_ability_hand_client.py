@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -65,14 +66,15 @@ def test_corrupt_short_and_missing_replies_are_counted_and_dropped(hand_and_clie
     client.set_target_deg([20] * 6)
     first = client.step().reading
     assert first is not None
-    hand.queue_faults("checksum", "short", "silent", "ok")
+    hand.queue_faults("checksum", "short", "silent", "misaligned", "ok")
     client.set_target_deg([60] * 6)
-    results = [client.step() for _ in range(4)]
-    assert [r.reading is None for r in results] == [True, True, True, False]
-    assert client.stats.dropped == {"checksum": 1, "short": 1, "timeout": 1}
+    results = [client.step() for _ in range(5)]
+    assert [r.reading is None for r in results] == [True, True, True, True, False]
+    assert client.stats.dropped == {"checksum": 1, "short": 1, "timeout": 1, "misaligned": 1}
     assert "checksum" in results[0].error and "short" in results[1].error
+    assert "misaligned" in results[3].error
     # while replies were bad, the last good reading stood
-    assert results[3].reading.sequence == first.sequence + 1
+    assert results[4].reading.sequence == first.sequence + 1
     np.testing.assert_allclose(client.last_good.positions_deg[:5], 60, atol=0.01)
 
 
@@ -87,6 +89,38 @@ def test_a_hand_that_stops_answering_is_reported_once_and_recovery_too(hand_and_
     hand.silent = False
     res = client.step()
     assert res.event == "recovered" and client.responsive and res.reading is not None
+
+
+def test_a_stale_command_stream_holds_the_measured_position_and_a_new_target_resumes():
+    hand = SimulatedAbilityHand(follow_commands=False,
+                                positions_deg_hw=np.array([30, 31, 32, 33, 34, -35.0]))
+    try:
+        client = HandClient(open_serial(hand.path), reply_timeout_s=TIMEOUT,
+                            command_timeout_s=0.05,
+                            initial_target_deg=rig.hand_norm_to_deg(rig.HAND_RESET_NORM))
+        # the initial (reset) target never goes stale: no stream has started yet
+        first = [client.step() for _ in range(3)]
+        assert all(r.command_event is None for r in first) and not client.holding
+        client.set_target_deg([90] * 6)
+        events = []
+        deadline = time.monotonic() + 10.0  # the 50 ms timeout passes, however slow the machine
+        while "stale" not in events and time.monotonic() < deadline:
+            events.append(client.step().command_event)
+        assert events.count("stale") == 1 and client.holding
+        np.testing.assert_allclose(hand.commands[-1].deg_hw, [30, 31, 32, 33, 34, -35],
+                                   atol=0.01)
+        for _ in range(3):  # it keeps holding, and says so once
+            assert client.step().command_event is None
+        np.testing.assert_allclose(hand.commands[-1].deg_hw[:5], [30, 31, 32, 33, 34], atol=0.01)
+        assert client.stats.stale_holds == 1
+        client.set_target_deg([70] * 6)
+        assert client.step().command_event == "resumed" and not client.holding
+        np.testing.assert_allclose(hand.commands[-1].deg_hw[:5], 70, atol=0.01)
+        with pytest.raises(ValueError, match="command_timeout"):
+            HandClient(open_serial(hand.path), command_timeout_s=0.0)
+        client.close()
+    finally:
+        hand.close()
 
 
 def test_nothing_is_sent_before_a_target_and_variant2_gives_velocity():

@@ -146,6 +146,24 @@ def test_corrupt_and_short_replies_are_refused_with_a_reason():
         p.parse_reply(p.encode_reply(3, np.zeros(6)), 1)
 
 
+def test_a_misaligned_frame_with_a_valid_checksum_is_refused_on_its_header():
+    good = _hand_built_variant1_reply()
+    stream = good + good
+    # every 72-byte window of two back-to-back replies that passes the additive checksum but does
+    # not start at a frame boundary must still be refused
+    passing = [k for k in range(1, 72) if p.frame_sum_ok(stream[k:k + 72])]
+    assert passing, "the test stream needs a misaligned window that passes the checksum"
+    for k in passing:
+        with pytest.raises(p.ProtocolError, match="misaligned") as e:
+            p.parse_reply(stream[k:k + 72], 1)
+        assert e.value.reason == "misaligned"
+    # a right-sum frame with another variant's header
+    wrong = p.encode_reply(1, np.zeros(6), header=0x11)
+    assert p.frame_sum_ok(wrong)
+    with pytest.raises(p.ProtocolError, match="header byte 0x11, expected 0x10"):
+        p.parse_reply(wrong, 1)
+
+
 def test_thumb_rotator_sign_flips_only_the_rotator():
     ours = np.array([10.0, 20.0, 30.0, 40.0, 50.0, 60.0])
     hw = p.to_hardware_deg(ours)

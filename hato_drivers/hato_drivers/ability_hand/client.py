@@ -2,7 +2,9 @@
 
 The client never lets a bad reply through: a reply that is short, long, late or fails its checksum
 is counted by reason and dropped, and the last good reading stands. A hand that has not answered
-for ``unresponsive_after_s`` is reported once, and again when it comes back.
+for ``unresponsive_after_s`` is reported once, and again when it comes back. When the command
+stream goes stale (no new target for ``command_timeout_s``) the hand holds the position it was
+last measured at, instead of re-sending the last target forever; the next target resumes it.
 """
 
 from __future__ import annotations
@@ -157,6 +159,7 @@ class StepResult:
     reading: HandReading | None  # the new good reading, or None if this exchange failed
     error: str | None = None  # why the reply was dropped
     event: str | None = None  # "unresponsive" or "recovered" on a change of health
+    command_event: str | None = None  # "stale" (now holding) or "resumed" on a change
 
 
 @dataclass
@@ -164,6 +167,7 @@ class LinkStats:
     sent: int = 0
     good: int = 0
     dropped: Counter = field(default_factory=Counter)  # reason -> count
+    stale_holds: int = 0  # times the command stream went stale and the hand held its position
 
     @property
     def dropped_total(self) -> int:
@@ -215,14 +219,19 @@ class HandClient:
         reply_timeout_s: float = 0.01,
         unresponsive_after_s: float = 0.5,
         initial_target_deg: np.ndarray | None = None,
+        command_timeout_s: float | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        """``initial_target_deg`` is held until the first target (it never goes stale);
+        ``command_timeout_s`` None never declares the command stream stale."""
         if reply_variant not in p.REPLY_LENGTH:
             raise ValueError(f"reply_variant must be 1, 2 or 3, got {reply_variant!r}")
         if not 0 <= address <= 0xFF:
             raise ValueError(f"hand address must be 0..255, got {address!r}")
         if reply_timeout_s <= 0 or unresponsive_after_s <= 0:
             raise ValueError("reply_timeout_s and unresponsive_after_s must be positive")
+        if command_timeout_s is not None and not command_timeout_s > 0:
+            raise ValueError(f"command_timeout_s must be positive, got {command_timeout_s}")
         self.port = port
         poll = min(POLL_S, reply_timeout_s)
         if getattr(port, "timeout", None) != poll:
@@ -239,8 +248,12 @@ class HandClient:
         self._unstuffer = p.Unstuffer()
         self._target_deg: np.ndarray | None = None
         self._since = clock()  # last good reply (or start)
+        self.command_timeout_s = command_timeout_s
+        self._target_time: float | None = None  # arrival of the newest commanded target
+        self.holding = False  # the stream went stale: holding the measured position
+        self._resumed = False
         if initial_target_deg is not None:
-            self.set_target_deg(initial_target_deg)
+            self._target_deg = self._checked(initial_target_deg)
 
     # targets -----------------------------------------------------------------------------------
     @property
@@ -249,13 +262,34 @@ class HandClient:
 
     def set_target_deg(self, deg: Sequence[float]) -> np.ndarray:
         """Set the newest target (hato convention); returns the clipped value that will be sent."""
+        self._target_deg = self._checked(deg)
+        self._target_time = self.clock()
+        if self.holding:
+            self.holding, self._resumed = False, True
+        return self._target_deg.copy()
+
+    @staticmethod
+    def _checked(deg: Sequence[float]) -> np.ndarray:
         deg = np.asarray(deg, dtype=float)
         if deg.shape != (rig.HAND_DOF,):
             raise ValueError(f"hand target needs {rig.HAND_DOF} angles, got shape {deg.shape}")
         if not np.all(np.isfinite(deg)):
             raise ValueError(f"hand target contains a non-finite angle: {deg.tolist()}")
-        self._target_deg = clip_command_deg(deg)
-        return self._target_deg.copy()
+        return clip_command_deg(deg)
+
+    def _command_event(self) -> str | None:
+        """Go to holding when the commanded stream is stale; report a change once."""
+        if self._resumed:
+            self._resumed = False
+            return "resumed"
+        timeout, since = self.command_timeout_s, self._target_time
+        if self.holding or timeout is None or since is None or self.clock() - since <= timeout:
+            return None
+        self.holding = True
+        self.stats.stale_holds += 1
+        if self.last_good is not None:  # hold where the hand is, not where it was sent
+            self._target_deg = clip_command_deg(self.last_good.positions_deg)
+        return "stale"
 
     # one exchange ------------------------------------------------------------------------------
     def command_frame(self) -> bytes | None:
@@ -268,6 +302,12 @@ class HandClient:
 
     def step(self) -> StepResult:
         """Send the newest target and wait for the reply (no target yet: nothing is sent)."""
+        command_event = self._command_event()
+        result = self._exchange()
+        result.command_event = command_event
+        return result
+
+    def _exchange(self) -> StepResult:
         frame = self.command_frame()
         if frame is None:
             self._since = self.clock()  # silence is not the hand's fault before we ask

@@ -46,7 +46,7 @@ ESCAPE_XOR = 0x20
 
 class ProtocolError(ValueError):
     """A frame that must not be used; the message says what is wrong, ``reason`` names the kind
-    ("short", "long", "checksum", "mode") so that drops can be counted by cause."""
+    ("short", "long", "misaligned", "checksum", "mode") so that drops can be counted by cause."""
 
     def __init__(self, message: str, reason: str = "invalid") -> None:
         super().__init__(message)
@@ -184,7 +184,13 @@ class HandReply:
 
 
 def parse_reply(frame: bytes | bytearray, reply_variant: int) -> HandReply:
-    """Parse and check one (unstuffed) reply frame; ProtocolError says why a frame is refused."""
+    """Parse and check one (unstuffed) reply frame; ProtocolError says why a frame is refused.
+
+    The header byte must be the format header of the requested variant (0x10, 0x11, 0x12) as well
+    as the checksum right: an 8-bit additive checksum alone accepts about one misaligned frame in
+    256. A wrong header is reported as "misaligned" (a frame that starts at the wrong byte, or is
+    not a position-mode reply), before the checksum is looked at.
+    """
     _check_variant(reply_variant)
     frame = bytes(frame)
     expected = REPLY_LENGTH[reply_variant]
@@ -193,6 +199,11 @@ def parse_reply(frame: bytes | bytearray, reply_variant: int) -> HandReply:
         raise ProtocolError(
             f"{kind} reply: variant {reply_variant} is {expected} bytes, got {len(frame)}", kind
         )
+    header = POSITION_MODE_BYTE[reply_variant]
+    if frame[0] != header:
+        raise ProtocolError(
+            f"misaligned reply: header byte {frame[0]:#04x}, expected {header:#04x} for variant "
+            f"{reply_variant}", "misaligned")
     if not frame_sum_ok(frame):
         raise ProtocolError(
             f"reply checksum mismatch (byte sum {sum(frame) & 0xFF:#04x}, expected 0)", "checksum"
