@@ -3,7 +3,9 @@
 This is the ROS-agnostic core of the arm_ik_controller node. Every joint command it returns has
 been checked: finite, inside the joint limits, at most ``max_joint_velocity * dt`` from the
 previous command and at most ``max_deviation`` from the measured joints (the authors' +-0.5 rad
-guard). A failed IK solve or a rejected input keeps the last command and is counted.
+guard), and, when the arm has a safety box (:mod:`hato_teleop.safety_box`), its EEF target is
+clipped into the box or refused and its tool position stays in the box. A failed IK solve, a
+rejected input or a refused target keeps the last command and is counted.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from hato import rig
 from hato_teleop.ik import ArmIK, limit_command
 from hato_teleop.mapping import DEFAULT_TRANSLATION_SCALE, ClutchMapper, check_pose
+from hato_teleop.safety_box import SafetyBox, apply_safety_box, joint_command_allowed
 
 MODES = ("ik", "delta", "eef")
 
@@ -38,6 +41,8 @@ class ArmCounters:
     velocity_limited: int = 0
     engagements: int = 0
     resyncs: int = 0
+    box_clipped: int = 0  # EEF targets moved into the safety box
+    box_refused: int = 0  # targets or joint commands refused by the safety box
     last_error: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -51,7 +56,7 @@ class ArmTeleop:
                  max_joint_velocity: float | np.ndarray = 1.5, max_deviation: float = 0.5,
                  rate_hz: float = 100.0, delta_gain: float = 1.0,
                  ik: ArmIK | None = None, rotation_enabled: bool = True,
-                 resync_threshold: float = 0.3):
+                 resync_threshold: float = 0.3, safety_box: SafetyBox | None = None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -77,6 +82,7 @@ class ArmTeleop:
         self.clutch = ClutchMapper(side, translation_scale, quest_rotation, base_yaw,
                                    rotation_enabled=rotation_enabled)
         self.q_cmd: np.ndarray | None = None  # the last command sent
+        self.safety_box = safety_box
         self.counters = ArmCounters()
 
     @property
@@ -134,6 +140,14 @@ class ArmTeleop:
         except ValueError as e:
             self._reject(str(e))
             return hold
+        box = apply_safety_box(target, self.safety_box)
+        if box.refused:
+            self.counters.box_refused += 1
+            self.counters.last_error = "EEF target outside the safety box: refused"
+            return hold
+        if box.clipped:
+            self.counters.box_clipped += 1
+        target = box.target
         if self.mode == "eef":
             return ArmStepResult(None, target, True, True)
         if ev.rising:
@@ -160,5 +174,9 @@ class ArmTeleop:
         q = np.minimum(np.maximum(q, q_meas - self.max_deviation), q_meas + self.max_deviation)
         if float(np.abs(q - q_new).max()) > 1e-9:
             self.counters.velocity_limited += 1
+        if not joint_command_allowed(q, self.q_cmd, self.safety_box, self.ik.fk):
+            self.counters.box_refused += 1
+            self.counters.last_error = "joint command would put the tool outside the safety box"
+            return self.q_cmd.copy()
         self.q_cmd = q
         return q.copy()

@@ -13,12 +13,13 @@ import math
 import numpy as np
 
 from hato import graph, rig, topics
-from hato.graph import Node, ParameterDescriptor, convert
+from hato.graph import Node, Parameter, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_teleop.arm_control import MODES, ArmTeleop
 from hato_teleop.ik import ArmIK
 from hato_teleop.mapping import DEFAULT_QUEST_ROTATION
 from hato_teleop.messages import read_input
+from hato_teleop.safety_box import BOX_MODES, SafetyBox
 
 JointState = get_message("sensor_msgs/msg/JointState")
 PoseStamped = get_message("geometry_msgs/msg/PoseStamped")
@@ -57,13 +58,19 @@ class ArmIKController(Node):
             description="no joint state for this long (s) -> stop commanding")).value)
         self.input_timeout = float(self.declare_parameter("input_timeout", 0.25, d(
             description="no controller sample for this long (s) -> hold")).value)
+        box_values = list(self.declare_parameter("safety_box", Parameter.Type.DOUBLE_ARRAY, d(
+            description="optional tool position bounds in this arm's base frame: [x_min, y_min, "
+                        "z_min, x_max, y_max, z_max] (m); unset = no box")).value or [])
+        box_mode = str(self.declare_parameter("safety_box_mode", "clip", d(
+            description=f"a target outside the box is: {' | '.join(BOX_MODES)}")).value)
+        box = SafetyBox.from_parameter(box_values, box_mode)
         if len(qrot) != 9:
             raise ValueError(f"parameter quest_rotation needs 9 values, got {len(qrot)}")
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"parameter rate_hz must be positive, got {rate}")
         self.side, self.mode, self.period = side, mode, 1.0 / rate
         self.core = ArmTeleop(side, mode, scale, np.array(qrot), yaw, vmax, max_dev, rate,
-                              ik=ArmIK(side, pos_tol, rot_tol, iters))
+                              ik=ArmIK(side, pos_tol, rot_tol, iters), safety_box=box)
         self.names = rig.arm_joint_names(side)
         self.q_meas: np.ndarray | None = None
         self.t_state = -math.inf
@@ -84,7 +91,20 @@ class ArmIKController(Node):
                                (topics.quest_input(side), ControllerInput, self.on_input)):
             self.create_subscription(typ, topic, cb, graph.topic_qos(topic))
         self.create_timer(self.period, self.tick)
-        self.get_logger().info(f"{side} arm, mode {mode}, {rate:.0f} Hz, scale {scale}")
+        self.get_logger().info(
+            f"{side} arm, mode {mode}, {rate:.0f} Hz, scale {scale}, safety box "
+            + (f"{box.lower.tolist()}..{box.upper.tolist()} m ({box.mode})" if box else "off"))
+        self._box_reported = (0, 0)
+        self.create_timer(5.0, self.report_box)
+
+    def report_box(self) -> None:
+        c = self.core.counters
+        now = (c.box_clipped, c.box_refused)
+        if now != self._box_reported:
+            self.get_logger().warning(
+                f"{self.side} arm safety box: {c.box_clipped} targets clipped, {c.box_refused} "
+                "refused so far")
+            self._box_reported = now
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
