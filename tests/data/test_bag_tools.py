@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from hato import topics
-from hato.data import cli, dataset
+from hato.data import bags, cli, dataset
 from hato.data.replay import paced
 
 
@@ -50,6 +50,54 @@ def test_info_check_view(make_episode, capsys, tmp_path):
     png = tmp_path / "sheet.png"
     assert run_cli("bag", "view", str(good), "--out", str(png), "--frames", "4") == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_check_decodes_every_message_and_counts_failures_per_topic(make_episode, capsys):
+    arm, depth = topics.arm_joint_states("left"), topics.camera_depth("head")
+    # one bad message in the middle of a topic: decoding one message per topic misses it
+    bad = make_episode("bad", duration_s=1.0, corrupt={arm: (36, 80), depth: (11,)})
+    assert run_cli("bag", "check", str(bad)) == 1
+    out = capsys.readouterr().out
+    assert f"FAIL {bad}" in out
+    assert f"{arm}: 2 of 101 decoded messages do not deserialize (first: message 36" in out
+    assert f"{depth}: 1 of 31 decoded messages do not deserialize (first: message 11" in out
+    n_total = int(out.split("decoded")[0].split("(")[-1].split(" of ")[1].split()[0])
+    report = bags.check_bag_report(bad)
+    assert report.undecodable == {arm: 2, depth: 1}
+    assert sum(report.decoded.values()) == report.messages == n_total
+    # --fast decodes a stated sample of each topic (every 6th of 101 here, and the last): it
+    # says so, still reads every message, and finds the bad message that is in its sample
+    assert run_cli("bag", "check", "--fast", str(bad)) == 1
+    out = capsys.readouterr().out
+    fast = bags.check_bag_report(bad, sample=20)
+    assert "--fast: about 20 per topic" in out
+    assert f"{arm}: 1 of {fast.decoded[arm]} decoded" in out
+    assert fast.messages == report.messages
+    assert fast.decoded[arm] == 18 and all(n <= 21 for n in fast.decoded.values())
+    good = make_episode("good", duration_s=1.0)
+    assert run_cli("bag", "check", str(good)) == 0
+    assert "ok   " in capsys.readouterr().out
+
+
+def test_dataset_build_names_and_skips_undecodable_messages(make_episode, capsys, tmp_path):
+    arm, colour = topics.arm_joint_states("right"), topics.camera_color("head")
+    # a run of frames: at least one of them is the latest frame at some 10 Hz step
+    make_episode("damaged", duration_s=2.0, corrupt={arm: (50,), colour: (20, 21, 22, 23)})
+    make_episode("clean", duration_s=2.0, offset=1)
+    out = tmp_path / "ds"
+    assert run_cli("dataset", "build", str(tmp_path / "bags"), "--out", str(out), "--size",
+                   "24", "32", "--cameras", "head", "--test-fraction", "0.5") == 0
+    captured = capsys.readouterr()
+    data = dataset.load(out)
+    assert len(data.episodes) == 2  # the damaged episode is kept, without those messages
+    meta = json.loads((out / "meta.json").read_text())
+    named = meta["undecodable_messages"]
+    assert {u["topic"] for u in named} == {arm, colour}
+    assert all(u["bag"].endswith("damaged") for u in named)
+    assert "2 episodes" in captured.out
+    assert f"{len(named)} undecodable messages skipped" in captured.out
+    assert f"skipped {len(named)} messages that do not decode" in captured.err
+    assert arm in captured.err and colour in captured.err
 
 
 def test_repair_and_dataset_build_from_the_command_line(make_episode, capsys, tmp_path):

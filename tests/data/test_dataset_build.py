@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,7 +193,7 @@ def test_missing_camera_is_named(make_episode, typestore):
     assert res.steps_kept > 5 and "rgb_left_wrist" not in res.arrays
 
 
-def test_malformed_message_skips_the_bag(make_episode, typestore, tmp_path):
+def test_malformed_messages_are_named_and_skipped(make_episode, typestore, tmp_path):
     import shutil
 
     from rosbags.rosbag2 import Reader, Writer
@@ -210,5 +211,12 @@ def test_malformed_message_skips_the_bag(make_episode, typestore, tmp_path):
     said: list[str] = []
     report = build.build_dataset([src, dst], tmp_path / "ds", _cfg(), typestore=typestore,
                                  progress=False, report=said.append)
-    assert report.episodes == 1 and [s["bag"] for s in report.skipped] == [str(dst)]
-    assert any("malformed" in line for line in said)
+    # the bag is kept; its undecodable messages are named and skipped, and the steps after
+    # them, where the left arm's state would be stale, are dropped
+    assert report.episodes == 2 and report.skipped == []
+    bad = [u for u in report.undecodable if u["bag"] == str(dst)]
+    assert bad and {u["topic"] for u in bad} == {topics.arm_joint_states("left")}
+    assert any("malformed" in line and "do not decode" in line for line in said)
+    data = dataset.load(tmp_path / "ds")
+    lengths = {Path(e["bag"]).name: e["length"] for e in data.episodes}
+    assert 0 < lengths["malformed"] < lengths[src.name]

@@ -201,42 +201,82 @@ def format_info(info: BagInfo) -> str:
 
 
 # --- check -----------------------------------------------------------------------------------
-def check_bag(path: Path | str, typestore: Any = None, require_complete: bool = True
-              ) -> list[str]:
-    """Problems of one episode (empty when it is readable, complete and consistent).
+@dataclass
+class CheckReport:
+    """What :func:`check_bag_report` found: problems (empty = ok) and what was decoded."""
 
-    Consistent: every message deserializes (one per connection is decoded, all are read),
-    per-topic counts match metadata.yaml and the episode metadata, timestamps lie inside the
-    recorded interval.
-    """
+    problems: list[str]
+    decoded: dict[str, int] = field(default_factory=dict)  # topic -> messages decoded
+    undecodable: dict[str, int] = field(default_factory=dict)  # topic -> of those, failed
+    messages: int = 0  # messages read
+    sample: int | None = None  # None: every message was decoded
+
+
+def check_bag(path: Path | str, typestore: Any = None, require_complete: bool = True,
+              sample: int | None = None) -> list[str]:
+    """Problems of one episode (empty when it is readable, complete and consistent); see
+    :func:`check_bag_report`."""
+    return check_bag_report(path, typestore, require_complete, sample).problems
+
+
+def _sampled(index: int, count: int, sample: int | None) -> bool:
+    """Whether message ``index`` of ``count`` on a topic is decoded: all of them, or every
+    ``ceil(count / sample)``-th from the first, and the last (about ``sample`` in all)."""
+    if sample is None or count <= sample:
+        return True
+    return index % -(-count // sample) == 0 or index == count - 1
+
+
+def check_bag_report(path: Path | str, typestore: Any = None, require_complete: bool = True,
+                     sample: int | None = None) -> CheckReport:
+    """Check one episode: every message is read and deserialized (``sample``: only that many per
+    topic, spread over the episode), per-topic counts match metadata.yaml and the episode
+    metadata, timestamps lie inside the recorded interval. Messages that do not deserialize are
+    counted per topic (other MCAP readers would fail on them too)."""
     from hato.data.typestore import get_typestore
 
     ts = typestore or get_typestore()
     path = Path(path)
-    problems: list[str] = []
+    report = CheckReport([], sample=sample)
+    problems = report.problems
     try:
         reader = open_reader(path)
     except BagError as e:
         side = read_metadata(path)
         if side is not None and side.error:
-            return [str(e), f"episode marked incomplete: {side.error}"]
-        return [str(e)]
+            report.problems += [str(e), f"episode marked incomplete: {side.error}"]
+        else:
+            report.problems.append(str(e))
+        return report
     try:
         meta = episode_metadata(path, reader)
         counts: dict[str, int] = {}
-        decoded: set[int] = set()
+        expected = {c.id: c.msgcount for c in reader.connections}
+        first_error: dict[str, str] = {}
         start, end = reader.start_time, reader.end_time
         outside = 0
         try:
             for conn, stamp, raw in reader.messages():
-                counts[conn.topic] = counts.get(conn.topic, 0) + 1
+                k = counts.get(conn.topic, 0)
+                counts[conn.topic] = k + 1
+                report.messages += 1
                 if stamp < start or stamp > end:
                     outside += 1
-                if conn.id not in decoded:
-                    decoded.add(conn.id)
+                if not _sampled(k, expected.get(conn.id, 0), sample):
+                    continue
+                report.decoded[conn.topic] = report.decoded.get(conn.topic, 0) + 1
+                try:
                     ts.deserialize_cdr(raw, conn.msgtype)
-        except Exception as e:  # noqa: BLE001 - any read/decode failure makes the bag unusable
+                except Exception as e:  # noqa: BLE001 - whatever the decoder raises, count it
+                    report.undecodable[conn.topic] = report.undecodable.get(conn.topic, 0) + 1
+                    first_error.setdefault(conn.topic, f"message {k} at {stamp} ns: "
+                                                       f"{type(e).__name__}: {e}")
+        except Exception as e:  # noqa: BLE001 - a read failure makes the rest unreadable
             problems.append(f"unreadable message data: {e}")
+        for topic in sorted(report.undecodable):
+            problems.append(f"{topic}: {report.undecodable[topic]} of "
+                            f"{report.decoded[topic]} decoded messages do not deserialize "
+                            f"(first: {first_error[topic]})")
         if outside:
             problems.append(f"{outside} messages outside the bag's time range")
         for c in reader.connections:
@@ -257,7 +297,7 @@ def check_bag(path: Path | str, typestore: Any = None, require_complete: bool = 
             problems.append("bag has no messages")
     finally:
         reader.close()
-    return problems
+    return report
 
 
 # --- repair ----------------------------------------------------------------------------------

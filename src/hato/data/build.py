@@ -121,9 +121,20 @@ def _ordered(names: Sequence[str], values: np.ndarray, want: list[str], topic: s
     return values[[index[n] for n in want]]
 
 
+class Undecodable(Exception):
+    """A message that does not deserialize: it is skipped, named and counted, not fatal."""
+
+
+def _deserialize(ts: Any, raw: bytes, msgtype: str) -> Any:
+    try:
+        return ts.deserialize_cdr(raw, msgtype)
+    except Exception as e:  # noqa: BLE001 - whatever the decoder raises
+        raise Undecodable(f"{type(e).__name__}: {e}") from e
+
+
 def _decode_state(ts: Any, topic: str, msgtype: str, raw: bytes, want: list[str] | None
                   ) -> np.ndarray:
-    msg = ts.deserialize_cdr(raw, msgtype)
+    msg = _deserialize(ts, raw, msgtype)
     if msgtype == "sensor_msgs/msg/JointState":
         pos = np.asarray(msg.position, dtype=np.float64)
         return _ordered(list(msg.name), pos, want or [], topic)
@@ -177,6 +188,7 @@ class EpisodeResult:
     steps_kept: int
     info: dict[str, Any] = field(default_factory=dict)
     bytes_read: int = 0
+    undecodable: list[dict[str, Any]] = field(default_factory=list)  # topic, stamp_ns, error
 
 
 def _resize(img: np.ndarray, size: tuple[int, int], depth: bool) -> np.ndarray:
@@ -209,11 +221,17 @@ def extract_episode(path: Path | str, cfg: BuildConfig, typestore: Any = None) -
         raw_state: dict[str, tuple[list[int], list[np.ndarray]]] = {}
         state_conns = [conns[t] for t in state_want if t in conns]
         nbytes = 0
+        undecodable: list[dict[str, Any]] = []
         for conn, stamp, raw in reader.messages(connections=state_conns):
             nbytes += len(raw)
+            try:
+                value = _decode_state(ts, conn.topic, conn.msgtype, raw, state_want[conn.topic])
+            except Undecodable as e:  # skipped: the samples around it carry the series
+                undecodable.append({"topic": conn.topic, "stamp_ns": int(stamp), "error": str(e)})
+                continue
             st, vals = raw_state.setdefault(conn.topic, ([], []))
             st.append(stamp)
-            vals.append(_decode_state(ts, conn.topic, conn.msgtype, raw, state_want[conn.topic]))
+            vals.append(value)
         series: dict[str, Series] = {}
         for t, (st, vals) in raw_state.items():
             order = np.argsort(np.asarray(st, dtype=np.int64), kind="stable")
@@ -320,8 +338,11 @@ def extract_episode(path: Path | str, cfg: BuildConfig, typestore: Any = None) -
             sel = (rows >= 0) & (ticks[t] - stamp <= stale_ns)
             if not np.any(sel):
                 return
-            msg = ts.deserialize_cdr(raw, conn.msgtype)
-            img = bags.decode_image(msg, conn.msgtype)
+            try:
+                img = bags.decode_image(_deserialize(ts, raw, conn.msgtype), conn.msgtype)
+            except (Undecodable, ValueError) as e:  # its steps are dropped: no image for them
+                undecodable.append({"topic": conn.topic, "stamp_ns": int(stamp), "error": str(e)})
+                return
             depth = f.startswith("depth_")
             if depth and img.dtype != np.uint16:
                 raise bags.BagError(f"{path}: {conn.topic} is not 16-bit depth")
@@ -359,7 +380,7 @@ def extract_episode(path: Path | str, cfg: BuildConfig, typestore: Any = None) -
                 "drops": meta.total_drops if meta else 0}
     finally:
         reader.close()
-    return EpisodeResult(out, n, int(m), info, nbytes)
+    return EpisodeResult(out, n, int(m), info, nbytes, undecodable)
 
 
 # --- split ------------------------------------------------------------------------------------
@@ -388,6 +409,7 @@ class BuildReport:
     skipped: list[dict[str, str]]
     bytes_read: int
     seconds: float
+    undecodable: list[dict[str, Any]] = field(default_factory=list)  # bag, topic, stamp, error
 
     @property
     def mb_per_s(self) -> float:
@@ -421,6 +443,7 @@ def build_dataset(
     files = {f: open(out / "data" / f"{f}.bin", "wb") for f in specs}
     episodes: list[dict[str, Any]] = []
     skipped: list[dict[str, str]] = []
+    undecodable: list[dict[str, Any]] = []
     t0 = time.monotonic()
     total_bytes = 0
     cursor = 0
@@ -437,6 +460,12 @@ def build_dataset(
                 skipped.append({"bag": str(p), "reason": reason})
                 continue
             total_bytes += res.bytes_read
+            if res.undecodable:
+                undecodable += [{"bag": str(p), **u} for u in res.undecodable]
+                say(f"{p}: skipped {len(res.undecodable)} messages that do not decode: "
+                    + "; ".join(f"{u['topic']} at {u['stamp_ns']} ns ({u['error']})"
+                                for u in res.undecodable[:5])
+                    + (" ..." if len(res.undecodable) > 5 else ""))
             if res.steps_kept == 0:
                 say(f"skipped {p}: no engaged steps")
                 skipped.append({"bag": str(p), "reason": "no engaged steps"})
@@ -476,13 +505,15 @@ def build_dataset(
         "action_layout": [[n, k] for n, k in rig.ACTION_LAYOUT],
         "episodes": episodes,
         "skipped": skipped,
+        "undecodable_messages": undecodable,
         "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     tmp = out / "meta.json.tmp"
     tmp.write_text(json.dumps(meta, indent=1))
     tmp.replace(out / "meta.json")
-    return BuildReport(out, len(episodes), cursor, skipped, total_bytes, time.monotonic() - t0)
+    return BuildReport(out, len(episodes), cursor, skipped, total_bytes, time.monotonic() - t0,
+                       undecodable)
 
 
 def open_arrays(root: Path | str, specs: dict[str, tuple[tuple[int, ...], str]], n: int

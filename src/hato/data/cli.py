@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+FAST_SAMPLE_PER_TOPIC = 20  # messages decoded per topic by `hato bag check --fast`
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     rec = subparsers.add_parser("record", help="control the running recorder node")
@@ -30,10 +32,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("bag", type=Path)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_bag_info)
-    p = bsub.add_parser("check", help="every episode readable, complete and consistent")
+    p = bsub.add_parser("check", help="every episode readable, complete and consistent: every "
+                        "message is decoded, failures are counted per topic")
     p.add_argument("dir", type=Path, nargs="+", help="episode bags or directories of them")
     p.add_argument("--allow-incomplete", action="store_true",
                    help="do not count incomplete (e.g. repaired) episodes as problems")
+    p.add_argument("--fast", action="store_true",
+                   help="decode only a sample of each topic (every ceil(n/"
+                        f"{FAST_SAMPLE_PER_TOPIC})-th message and the last, about "
+                        f"{FAST_SAMPLE_PER_TOPIC} per topic) instead of every message; all are "
+                        "still read and counted")
     p.set_defaults(func=_bag_check)
     p = bsub.add_parser("replay", help="publish a bag into the graph (with /clock)")
     p.add_argument("bag", type=Path)
@@ -150,15 +158,20 @@ def _bag_check(args: argparse.Namespace) -> int:
         print("no episode bags found")
         return 1
     bad = 0
+    sample = FAST_SAMPLE_PER_TOPIC if args.fast else None
     for p in paths:
-        problems = bags.check_bag(p, require_complete=not args.allow_incomplete)
-        if problems:
+        report = bags.check_bag_report(p, require_complete=not args.allow_incomplete,
+                                       sample=sample)
+        decoded = sum(report.decoded.values())
+        what = (f"{decoded} of {report.messages} messages decoded"
+                + (f" (--fast: about {sample} per topic)" if sample else ""))
+        if report.problems:
             bad += 1
-            print(f"FAIL {p}")
-            for line in problems:
+            print(f"FAIL {p}  ({what})")
+            for line in report.problems:
                 print(f"     - {line}")
         else:
-            print(f"ok   {p}")
+            print(f"ok   {p}  ({what})")
     print(f"{len(paths) - bad}/{len(paths)} episodes ok")
     return 1 if bad else 0
 
@@ -215,5 +228,6 @@ def _dataset_build(args: argparse.Namespace) -> int:
     report = build_dataset(args.bags, args.out, cfg, overwrite=args.overwrite,
                            report=lambda s: print(s, file=sys.stderr))
     print(f"dataset {report.out}: {report.episodes} episodes, {report.steps} steps, "
-          f"{len(report.skipped)} skipped, {report.mb_per_s:.1f} MB/s")
+          f"{len(report.skipped)} skipped, {len(report.undecodable)} undecodable messages "
+          f"skipped, {report.mb_per_s:.1f} MB/s")
     return 0

@@ -41,6 +41,9 @@ class SynthSpec:
     task: str = "slippery_handover"
     seed: int = 0
     offset: float = 0.0  # added to joint values, to tell episodes apart
+    # Topic -> indices of its messages written truncated (they do not deserialize), as a damaged
+    # storage file or a buggy writer would leave them.
+    corrupt: dict[str, tuple[int, ...]] = field(default_factory=dict)
 
 
 def message_times(spec: SynthSpec, topic: str, rate: float) -> np.ndarray:
@@ -190,7 +193,10 @@ def write_episode(path: Path | str, typestore: Any, spec: SynthSpec | None = Non
                 mtype = "sensor_msgs/msg/Image"
         else:
             mtype = topics.spec(topic).type
-        writer.write(conns[topic], int(stamp), bytes(ts.serialize_cdr(msg, mtype)))
+        data = bytes(ts.serialize_cdr(msg, mtype))
+        if counts[topic] in spec.corrupt.get(topic, ()):
+            data = data[:6]  # the CDR header and two bytes: no field decodes
+        writer.write(conns[topic], int(stamp), data)
         counts[topic] += 1
     meta = EpisodeMetadata(name=path.name, task=spec.task, seed=spec.seed, init="default",
                            operator="synthetic", success_detected=True,
