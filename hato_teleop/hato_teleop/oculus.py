@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -177,7 +178,48 @@ class StreamStats:
     lines: int = 0  # every line read
     frames: int = 0  # well-formed tagged lines
     malformed: int = 0  # tagged lines that failed to parse (skipped)
+    overlong: int = 0  # lines longer than the cap, dropped unread
     last_error: str = ""
+
+
+# A frame line is a few hundred bytes; anything far longer is not one and is dropped.
+MAX_LINE_BYTES = 16 * 1024
+READ_CHUNK = 64 * 1024
+
+
+def iter_lines(stream: Any, max_line: int = MAX_LINE_BYTES,
+               on_overlong: Callable[[], None] | None = None) -> Iterator[bytes]:
+    """The lines of a byte stream, read in chunks of whatever has arrived (never a byte at a
+    time: a raw pipe's ``readline`` makes one system call per byte). A line longer than
+    ``max_line`` bytes is dropped up to its newline and reported through ``on_overlong``, so a
+    runaway line can neither stall the reader nor fill memory."""
+    read = getattr(stream, "read1", None) or stream.read
+    buf = bytearray()
+    skipping = False
+    while True:
+        data = read(READ_CHUNK)
+        if not data:
+            break
+        start = 0
+        while start < len(data):
+            nl = data.find(b"\n", start)
+            end = len(data) if nl < 0 else nl + 1
+            if not skipping:
+                buf += data[start:end]
+                if len(buf) > max_line + 1:  # + 1: the newline itself
+                    buf.clear()
+                    skipping = True
+                    if on_overlong is not None:
+                        on_overlong()
+            if nl < 0:
+                break
+            if not skipping:
+                yield bytes(buf)
+            buf.clear()
+            skipping = False
+            start = end
+    if buf and not skipping:
+        yield bytes(buf)
 
 
 class LineParser:
@@ -301,7 +343,7 @@ class AdbSource:
         self.on_status(f"reading {' '.join(adb_command(self._adb, self.device))}")
         stream = self._proc.stdout
         assert stream is not None
-        for line in iter(stream.readline, b""):
+        for line in iter_lines(stream, on_overlong=self._overlong):
             if self._stop.is_set():
                 break
             frame = self.parser.feed(line, self.clock_ns())
@@ -310,6 +352,10 @@ class AdbSource:
         if self._proc.poll() is None:
             self._proc.terminate()
         self._proc.wait(timeout=2.0)
+
+    def _overlong(self) -> None:
+        self.parser.stats.overlong += 1
+        self.on_status(f"dropped a logcat line longer than {MAX_LINE_BYTES} bytes")
 
     def _run(self) -> None:
         while not self._stop.is_set():

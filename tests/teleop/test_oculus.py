@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 import threading
-import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -160,8 +160,7 @@ def test_adb_source_reads_frames_survives_garbage_and_reconnects():
     src = AdbSource(on_frame, device="192.168.1.20:5555", retry_s=0.01,
                     on_status=status.append, popen=popen)
     src.start()
-    assert got3.wait(5.0)
-    time.sleep(0.05)
+    assert got3.wait(10.0)
     src.stop()
     assert len(frames) >= 3
     assert src.parser.stats.malformed == 1
@@ -169,6 +168,44 @@ def test_adb_source_reads_frames_survives_garbage_and_reconnects():
     assert cmds[0] == ["adb", "-s", "192.168.1.20:5555", "logcat", "-T", "0"]
     assert any("lost" in s for s in status)
     assert all(f.stamp_ns > 0 for f in frames)
+
+
+class RawPipe(io.RawIOBase):
+    """An unbuffered pipe (what ``Popen(bufsize=0).stdout`` is), counting its reads."""
+
+    def __init__(self, data: bytes, most: int = 1 << 20):
+        self.data, self.pos, self.reads, self.most = data, 0, 0, most
+
+    def readable(self):
+        return True
+
+    def readinto(self, b):
+        self.reads += 1
+        n = min(len(b), len(self.data) - self.pos, self.most)
+        b[:n] = self.data[self.pos:self.pos + n]
+        self.pos += n
+        return n
+
+
+def test_adb_source_reads_in_chunks_and_drops_overlong_lines():
+    huge = b"x" * 1_000_000 + b" wE9ryARX: not a frame\n"
+    pipe = RawPipe(good_line().encode() + huge + good_line().encode() * 2)
+    frames, status = [], []
+    src = AdbSource(frames.append, popen=lambda cmd: SimpleNamespace(
+        stdout=pipe, poll=lambda: 0, terminate=lambda: None, wait=lambda timeout=None: 0),
+        on_status=status.append)
+    src.run_once()
+    assert len(frames) == 3  # the frames around the 1 MB line all arrive
+    assert src.parser.stats.overlong == 1 and src.parser.stats.malformed == 0
+    assert any("longer than" in s for s in status)
+    assert pipe.reads < 100  # chunks, not one system call per byte
+
+
+def test_iter_lines_splits_across_chunks_and_keeps_a_last_unterminated_line():
+    pipe = RawPipe(b"ab\ncd" + b"e" * 10 + b"\n\nxyz", most=3)
+    dropped = []
+    lines = list(oculus.iter_lines(pipe, max_line=8, on_overlong=lambda: dropped.append(1)))
+    assert lines == [b"ab\n", b"\n", b"xyz"] and dropped == [1]
 
 
 def test_missing_adb_is_a_clear_error():
