@@ -33,12 +33,14 @@ def _wait(cond, timeout: float, spin=None) -> bool:
 @pytest.fixture
 def recorder(graph_domain, tmp_path):
     out = tmp_path / "episodes"
-    topics_param = ",".join([topics.arm_joint_states("left"), topics.quest_input("right"),
-                             topics.camera_depth("head"), topics.SIM_TASK_STATUS])
+    # The buttons' topic is not recorded, so that the recorder's message count tells exactly
+    # which of the test's messages it has written (the buttons work all the same).
+    topics_param = ",".join([topics.arm_joint_states("left"), topics.camera_depth("head"),
+                             topics.SIM_TASK_STATUS])
     proc = subprocess.Popen(
         [sys.executable, "-m", "hato.recording.recorder_node", "--ros-args",
          "-p", f"output_dir:={out}", "-p", f"topics:={topics_param}",
-         "-p", "operator:=tester", "-p", "compress_images:=png"],
+         "-p", "operator:=tester", "-p", "compress_images:=png", "-p", "status_rate_hz:=20.0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     yield out, proc
     proc.terminate()
@@ -85,19 +87,30 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         task_pub.publish(task)
 
         def buttons(primary=False, secondary=False):
+            # one topic keeps its order: releases and presses need no pause between them
             m = Ctl()
             m.primary_button, m.secondary_button = primary, secondary
             ctl_pub.publish(m)
-            time.sleep(0.05)
 
-        def stream(n, start):
+        def written():
+            return status[-1].messages
+
+        def stream(n, start, base):
+            """Publish n joint states (a depth image every 5th), waiting after every few for
+            the recorder to have written them: however slow the machine, nothing is published
+            faster than the recorder takes it, and the episode ends only after all of it."""
+            sent = 0
             for i in range(start, start + n):
                 js_pub.publish(convert.joint_state(rig.arm_joint_names("left"), [float(i)] * 6))
+                sent += 1
                 if i % 5 == 0:
                     img_pub.publish(convert.numpy_to_image(
                         np.full((48, 64), 1000 + i, np.uint16), "16UC1"))
-                time.sleep(0.005)
-                spin()
+                    sent += 1
+                if sent % 10 == 0:
+                    assert _wait(lambda s=sent: written() >= base + s, 30, spin)
+            assert _wait(lambda: written() == base + sent, 30, spin)
+            return base + sent
 
         def recording(flag):
             return lambda: status and status[-1].recording == flag
@@ -107,20 +120,22 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         buttons(primary=True)
         buttons(primary=True)
         assert _wait(recording(True), 10, spin)
-        stream(60, 0)
+        count = stream(60, 0, written())
         task.success = True
         task_pub.publish(task)
-        time.sleep(0.2)
+        assert _wait(lambda: written() == count + 1, 30, spin)  # the success is in
         buttons()
         buttons(primary=True)
         assert _wait(recording(False), 10, spin)
         first = Path(status[-1].path)
+        # saved (closed on a thread of its own): only then its messages join the count
+        assert _wait(lambda: status[-1].episodes_saved == 1, 30, spin)
         # Episode 2: A starts, B discards.
         buttons()
         buttons(primary=True)
         assert _wait(recording(True), 10, spin)
         second = Path(status[-1].path)
-        stream(20, 100)
+        stream(20, 100, written())
         buttons(primary=True, secondary=True)
         assert _wait(lambda: status[-1].episodes_discarded == 1, 10, spin)
         buttons()
@@ -129,7 +144,8 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         r = subprocess.run(env_cli + ["start", "--meta", '{"note": "cli"}'], capture_output=True,
                            text=True, timeout=60)
         assert r.returncode == 0, r.stdout + r.stderr
-        stream(30, 200)
+        assert _wait(lambda: recording(True)() and Path(status[-1].path) != second, 10, spin)
+        stream(30, 200, written())
         r = subprocess.run(env_cli + ["stop", "--failure"], capture_output=True, text=True,
                            timeout=60)
         assert r.returncode == 0, r.stdout + r.stderr
@@ -172,6 +188,7 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
 
 def test_recorder_node_killed_mid_episode_is_repairable(recorder, typestore):
     import os
+    import shutil
     import signal
 
     from hato import graph
@@ -202,9 +219,25 @@ def test_recorder_node_killed_mid_episode_is_repairable(recorder, typestore):
         cmd_pub.publish(msg)
         assert _wait(lambda: status[-1].recording, 10, spin)
         path = Path(status[-1].path)
-        for i in range(300):  # 3 s at 100 Hz
+        base = status[-1].messages
+        for i in range(300):
             js_pub.publish(convert.joint_state(rig.arm_joint_names("left"), [float(i)] * 6))
-            time.sleep(0.01)
+            if i % 10 == 9:  # never faster than the recorder takes them, however slow it is
+                assert _wait(lambda i=i: status[-1].messages >= base + i + 1, 30, spin)
+
+        def flushed_on_disk() -> int:
+            """Messages a repair would recover from the bag as it is on disk now."""
+            copy = path.parent.parent / f"probe_{time.monotonic_ns()}"
+            shutil.copytree(path, copy)
+            try:
+                return bags.repair_bag(copy, typestore)["messages"]
+            except Exception:  # noqa: BLE001 - caught mid-write: not readable yet
+                return 0
+            finally:
+                shutil.rmtree(copy, ignore_errors=True)
+
+        # the writer flushes every second: wait until half the episode is on disk, then kill
+        assert _wait(lambda: flushed_on_disk() >= 150, 30, spin)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
@@ -216,7 +249,7 @@ def test_recorder_node_killed_mid_episode_is_repairable(recorder, typestore):
         values = [int(typestore.deserialize_cdr(raw, c.msgtype).position[0])
                   for c, _, raw in r.messages() if c.topic == topics.arm_joint_states("left")]
     assert values == list(range(len(values)))
-    assert len(values) >= 150  # flushed every second: at most ~1 s of the 3 s lost
+    assert len(values) >= 150  # what was on disk before the kill is all recovered
     assert summary["messages"] >= len(values)
 
 
