@@ -134,15 +134,32 @@ def test_every_role_node_is_a_ros2_run_executable():
         if py:
             for exe, module in _setup_nodes(folder).items():
                 executables[module] = (name, exe)
-    opts = [roles.RoleOptions(driver=d, record=True) for d in roles.DRIVERS]
+    from hato_teleop.quest_reader import SOURCES
+
+    # The combinations a user can start: every role on every driver, with every Quest source
+    # that driver takes; only the sim role on hardware is refused (it is the simulation).
+    refused = {("sim", "hw")}
+    checked = set()
     for role in roles.ROLES:
-        for o in opts:
-            try:
-                specs = roles.build(role, o)
-            except ValueError:
-                continue
-            for spec in specs:
-                assert spec.module in executables, f"{spec.module} is not in any setup.py NODES"
+        for driver in roles.DRIVERS:
+            built = 0
+            for source in SOURCES:
+                o = roles.RoleOptions(driver=driver, source=source, record=True)
+                try:
+                    specs = roles.build(role, o)
+                except ValueError as e:
+                    if (driver, source) == ("hw", "scripted") or (role, driver) in refused:
+                        continue
+                    raise AssertionError(f"role {role} driver {driver} source {source}: {e}")
+                built += 1
+                for spec in specs:
+                    assert spec.module in executables, \
+                        f"{spec.module} is not in any setup.py NODES"
+                    checked.add(spec.module)
+            assert (built == 0) == ((role, driver) in refused), (role, driver, built)
+    for needed in ("hato_drivers.ur5e_driver", "hato_drivers.ability_hand_driver",
+                   "hato_drivers.realsense_camera", "hato_sim.sim_bridge"):
+        assert needed in checked, f"no role start was checked for {needed}"
     for module in executables:
         spec = importlib.util.find_spec(module)
         assert spec is not None, f"setup.py names {module}, which does not exist"
