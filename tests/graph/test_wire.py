@@ -109,6 +109,17 @@ def _take_raw(reader, timeout):
     return None
 
 
+def _take_typed(reader, timeout):
+    """The next sample cyclonedds itself decodes (the publisher sends one every 50 ms)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for sample in reader.take(1):
+            if sample is not None:
+                return sample
+        time.sleep(0.02)
+    return None
+
+
 def test_plain_cyclonedds_reader_decodes_hato_messages(graph_domain):
     child = subprocess.Popen([sys.executable, PUBLISHER], env=os.environ.copy(),
                              stderr=subprocess.PIPE, text=True)
@@ -125,9 +136,12 @@ def test_plain_cyclonedds_reader_decodes_hato_messages(graph_domain):
         np.testing.assert_array_equal(js.position, [0.25, -1.5])
         np.testing.assert_array_equal(js.velocity, [0.1, 0.2])
         assert (js.header.stamp.sec, js.header.stamp.nanosec) == (1_700_000_000, 123_456_789)
-        typed = js_reader.take(1)  # cyclonedds' own decoder agrees too
-        if typed:
-            assert list(typed[0].name) == ["shoulder", "elbow"]
+        typed = _take_typed(js_reader, 10.0)  # cyclonedds' own decoder agrees too
+        assert typed is not None, "cyclonedds decoded no JointState on rt/wire/joints"
+        assert list(typed.name) == ["shoulder", "elbow"] and typed.header.frame_id == "base"
+        assert list(typed.position) == [0.25, -1.5] and list(typed.velocity) == [0.1, 0.2]
+        assert (typed.header.stamp.sec, typed.header.stamp.nanosec) == (1_700_000_000,
+                                                                        123_456_789)
 
         raw = _take_raw(img_reader, 10.0)
         assert raw is not None, "no Image arrived on rt/wire/image"
