@@ -4,13 +4,19 @@
    seed within +-0.05 rad per joint of the solution -- more than one 100 Hz teleop step at the
    UR5e's top joint speed. Success = converged and within 1 mm and 0.01 rad (checked with the
    shared model's FK). The same targets and seeds go to dm_control's ``qpos_from_site_pose``
-   (tolerance 1e-14, up to 400 steps, as the authors call it) on the same arm description.
+   on the same arm description twice: with the authors' settings (tolerance 1e-14, up to 400
+   steps), and stopped at our tolerance (its stopping error is |pos err| + |rot err|, so
+   1e-4 m + 1e-3 rad = 1.1e-3: it stops no later than ours would), so that the speed-up is not a
+   matter of requested precision. Both solvers are warmed up on 50 solves first; iteration
+   counts (ours) and steps (dm_control) are reported.
 2. Latency: the arm_ik_controller runs in its own process; this process publishes joint states
    and controller samples, each sample moving the target a distinct amount, and times the arm
    command that reflects each sample (matched by its FK), across processes over DDS.
 
-Last line: one JSON object with ik_median_ms, ik_p99_ms, ik_success_rate,
-ik_speedup_vs_dm_control, teleop_latency_p50_ms, teleop_latency_p99_ms.
+Last line: one JSON object with ik_median_ms, ik_p99_ms, ik_success_rate, ik_iterations_median,
+ik_speedup_vs_dm_control (authors' settings), dm_control_steps_median,
+ik_speedup_vs_dm_control_same_tol, dm_control_same_tol_steps_median, teleop_latency_p50_ms,
+teleop_latency_p99_ms.
 """
 
 from __future__ import annotations
@@ -37,6 +43,13 @@ from hato import rig  # noqa: E402
 from hato.robot.model import arm_mjcf_document, arm_model  # noqa: E402
 
 POS_OK, ROT_OK = 1e-3, 0.01
+WARMUP = 50
+AUTHORS_DM = {"tol": 1e-14, "max_steps": 400}
+
+
+def same_tol_dm() -> dict:
+    ik = ArmIK("left")
+    return {"tol": ik.pos_tol + ik.rot_tol, "max_steps": 400}
 
 
 def make_targets(side: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,21 +62,25 @@ def make_targets(side: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, 
     return targets, seeds, q
 
 
-def bench_ours(side: str, targets, seeds) -> tuple[np.ndarray, np.ndarray]:
+def bench_ours(side: str, targets, seeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times (ms), successes and iteration counts of our solver."""
     ik, model = ArmIK(side), arm_model(side)
-    for t, s in zip(targets[:50], seeds[:50], strict=True):  # warm-up
+    for t, s in zip(targets[:WARMUP], seeds[:WARMUP], strict=True):
         ik.solve(t, s)
-    times, ok = [], []
+    times, ok, iters = [], [], []
     for t, s in zip(targets, seeds, strict=True):
         t0 = time.perf_counter()
         r = ik.solve(t, s)
         times.append(time.perf_counter() - t0)
         pe, re = pose_error(model.fk(r.q), t)
         ok.append(bool(r.success and pe < POS_OK and re < ROT_OK))
-    return np.array(times) * 1e3, np.array(ok)
+        iters.append(r.iterations)
+    return np.array(times) * 1e3, np.array(ok), np.array(iters)
 
 
-def bench_dm_control(side: str, targets, seeds) -> tuple[np.ndarray, np.ndarray] | str:
+def bench_dm_control(side: str, targets, seeds, tol: float, max_steps: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | str:
+    """Times (ms), successes and step counts of dm_control's solver."""
     try:
         from dm_control import mujoco as dm_mujoco
         from dm_control.utils.inverse_kinematics import qpos_from_site_pose
@@ -74,19 +91,24 @@ def bench_dm_control(side: str, targets, seeds) -> tuple[np.ndarray, np.ndarray]
     physics = dm_mujoco.Physics.from_xml_string(arm_mjcf_document(side))
     site = f"{side}_tool0_site"
     model = arm_model(side)
-    times, ok = [], []
-    for t, s in zip(targets, seeds, strict=True):
+    times, ok, steps = [], [], []
+    for k, (t, s) in enumerate(zip([*targets[:WARMUP], *targets],
+                                   [*seeds[:WARMUP], *seeds], strict=True)):
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(t[:3, :3]).reshape(-1))
         physics.data.qpos[:] = s
         t0 = time.perf_counter()
         r = qpos_from_site_pose(physics, site, target_pos=t[:3, 3], target_quat=quat,
-                                tol=1e-14, max_steps=400, inplace=False)
-        times.append(time.perf_counter() - t0)
+                                tol=tol, max_steps=max_steps, inplace=False)
+        elapsed = time.perf_counter() - t0
+        if k < WARMUP:
+            continue
+        times.append(elapsed)
         q = np.asarray(r.qpos[:6])
         pe, re = pose_error(model.fk(q), t)
         ok.append(bool(pe < POS_OK and re < ROT_OK))
-    return np.array(times) * 1e3, np.array(ok)
+        steps.append(int(r.steps))
+    return np.array(times) * 1e3, np.array(ok), np.array(steps)
 
 
 # --- latency ----------------------------------------------------------------------------------
@@ -200,35 +222,52 @@ def main() -> int:
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "97")))
     ap.add_argument("--skip-dm-control", action="store_true")
     args = ap.parse_args()
-    ours_t, ours_ok, dm_t, dm_ok = [], [], [], []
+    ours: list[tuple] = []
+    dm: dict[str, list[tuple]] = {"authors": [], "same_tol": []}
+    dm_settings = {"authors": AUTHORS_DM, "same_tol": same_tol_dm()}
     dm_note = ""
     for k, side in enumerate(rig.SIDES):
         targets, seeds, _ = make_targets(side, args.targets, seed=100 + k)
-        t, ok = bench_ours(side, targets, seeds)
-        ours_t.append(t)
-        ours_ok.append(ok)
-        print(f"{side}: hato IK median {np.median(t):.3f} ms, p99 {np.percentile(t, 99):.3f} ms,"
-              f" success {ok.mean():.4f}", flush=True)
-        if not args.skip_dm_control:
-            r = bench_dm_control(side, targets, seeds)
-            if isinstance(r, str):
-                dm_note = r
-            else:
-                dm_t.append(r[0])
-                dm_ok.append(r[1])
-                print(f"{side}: dm_control qpos_from_site_pose median {np.median(r[0]):.3f} ms,"
-                      f" p99 {np.percentile(r[0], 99):.3f} ms, success {r[1].mean():.4f}",
-                      flush=True)
-    t, ok = np.concatenate(ours_t), np.concatenate(ours_ok)
+        r = bench_ours(side, targets, seeds)
+        ours.append(r)
+        print(f"{side}: hato IK median {np.median(r[0]):.3f} ms, p99 "
+              f"{np.percentile(r[0], 99):.3f} ms, success {r[1].mean():.4f}, iterations median "
+              f"{np.median(r[2]):g}, mean {r[2].mean():.2f}, max {r[2].max()}", flush=True)
+        if args.skip_dm_control:
+            continue
+        for name, cfg in dm_settings.items():
+            d = bench_dm_control(side, targets, seeds, cfg["tol"], cfg["max_steps"])
+            if isinstance(d, str):
+                dm_note = d
+                continue
+            dm[name].append(d)
+            print(f"{side}: dm_control qpos_from_site_pose ({name}: tol {cfg['tol']:g}, "
+                  f"max {cfg['max_steps']} steps) median {np.median(d[0]):.3f} ms, p99 "
+                  f"{np.percentile(d[0], 99):.3f} ms, success {d[1].mean():.4f}, steps median "
+                  f"{np.median(d[2]):g}, mean {d[2].mean():.2f}, max {d[2].max()}", flush=True)
+
+    def cat(rows: list[tuple], i: int) -> np.ndarray:
+        return np.concatenate([row[i] for row in rows])
+
+    t, ok, it = cat(ours, 0), cat(ours, 1), cat(ours, 2)
     out = {"ik_median_ms": float(np.median(t)), "ik_p99_ms": float(np.percentile(t, 99)),
-           "ik_success_rate": float(ok.mean())}
-    if dm_t:
-        dt, dok = np.concatenate(dm_t), np.concatenate(dm_ok)
-        out["ik_speedup_vs_dm_control"] = float(np.median(dt) / np.median(t))
-        out["dm_control_median_ms"] = float(np.median(dt))
-        out["dm_control_success_rate"] = float(dok.mean())
-    else:
-        out["ik_speedup_vs_dm_control"] = None
+           "ik_success_rate": float(ok.mean()), "ik_iterations_median": float(np.median(it)),
+           "ik_iterations_mean": float(it.mean())}
+    for name, prefix in (("authors", "dm_control"), ("same_tol", "dm_control_same_tol")):
+        rows = dm[name]
+        suffix = "" if name == "authors" else "_same_tol"
+        if not rows:
+            out[f"ik_speedup_vs_dm_control{suffix}"] = None
+            continue
+        dt, dok, ds = cat(rows, 0), cat(rows, 1), cat(rows, 2)
+        out[f"ik_speedup_vs_dm_control{suffix}"] = float(np.median(dt) / np.median(t))
+        out[f"{prefix}_median_ms"] = float(np.median(dt))
+        out[f"{prefix}_p99_ms"] = float(np.percentile(dt, 99))
+        out[f"{prefix}_success_rate"] = float(dok.mean())
+        out[f"{prefix}_steps_median"] = float(np.median(ds))
+        out[f"{prefix}_steps_mean"] = float(ds.mean())
+        out[f"{prefix}_tol"] = dm_settings[name]["tol"]
+    if not dm["authors"]:
         print(dm_note or "dm_control skipped", flush=True)
     r = bench_latency(args.latency_samples, args.domain)
     if isinstance(r, str):
