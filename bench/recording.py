@@ -3,11 +3,21 @@
 Runs the recorder node and a publisher process on their own ROS domain, once storing raw images
 and once compressed (JPEG colour, PNG depth), then builds a dataset from the raw episode.
 Reports per run the camera rate achieved in the bag, messages lost (sent but not in the bag, any
-cause) and bag MB/s; last line:
-{"record_hz_achieved", "record_drops", "record_mb_per_s", "dataset_build_mb_per_s"}
-(record_* from the raw run; the compressed run is printed above it). A first 10 s run with a
-subscriber that only counts messages shows what the graph transport itself delivers under the
-same load, so recorder losses can be told apart from transport losses.
+cause), the offered load (bag size over the publishing time: what the graph run asked of the
+recorder, not what it can do) and the drain time (from ``hato record stop`` until the bag is
+complete: the backlog the writer still had to work off).
+
+The writer's capacity is measured on its own, in process: the episode writer the recorder uses
+is fed the same three RGB-D streams as fast as it takes them (its queue kept short, so nothing
+is dropped) for ``--capacity-seconds``; capacity = bytes accepted / time until the bag is
+complete, raw and compressed. A first 10 s run with a subscriber that only counts messages shows
+what the graph transport itself delivers under the same load, so recorder losses can be told
+apart from transport losses.
+
+All rates are in MB/s with MB = 10^6 bytes. Last line: one JSON object with
+record_hz_achieved, record_drops, record_offered_mb_per_s, record_drain_s,
+writer_capacity_raw_mb_per_s, writer_capacity_compressed_mb_per_s (input MB/s),
+compressed_drain_s, dataset_build_mb_per_s.
 """
 
 from __future__ import annotations
@@ -158,6 +168,63 @@ def transport_baseline(duration: float) -> dict:
                                        for t, n in sent["sent"].items())}
 
 
+MB = 1e6  # bytes: every rate here is in MB/s of 10^6 bytes
+
+
+def _camera_frames() -> dict[str, list[bytes]]:
+    """The publisher's camera frames (textured, so compression does real work), serialized."""
+    import numpy as np
+
+    from hato import rig, topics
+    from hato.graph import convert
+    from hato.graph.msgs import serialize
+
+    rng = np.random.default_rng(0)
+    y, x = np.mgrid[0:rig.CAMERA_HEIGHT, 0:rig.CAMERA_WIDTH]
+    out: dict[str, list[bytes]] = {}
+    for cam in rig.CAMERAS:
+        out[topics.camera_color(cam)] = [serialize(convert.numpy_to_image(
+            (np.stack([(x + 3 * k) % 256, (y + k) % 256, ((x + y) // 2) % 256], -1)
+             + rng.integers(0, 24, size=(*x.shape, 3))).clip(0, 255).astype(np.uint8),
+            "rgb8"), "sensor_msgs/msg/Image") for k in range(4)]
+        out[topics.camera_depth(cam)] = [serialize(convert.numpy_to_image(
+            (600 + (x * 2 + y + 5 * k) % 2000 + rng.integers(0, 4, size=x.shape)
+             ).astype(np.uint16), "16UC1"), "sensor_msgs/msg/Image") for k in range(4)]
+    return out
+
+
+def writer_capacity(out: Path, compress: str, seconds: float) -> dict:
+    """How many MB/s of camera frames the recorder's episode writer sustains, by itself."""
+    from hato import topics
+    from hato.recording.episode import EpisodeMetadata
+    from hato.recording.writer import EpisodeWriter, RecordedTopic
+
+    frames = _camera_frames()
+    recorded = [RecordedTopic(t, "sensor_msgs/msg/Image", topics.spec(t).qos) for t in frames]
+    w = EpisodeWriter(out, recorded, EpisodeMetadata(name=out.name),
+                      compress_images=compress).open()
+    names = list(frames)
+    accepted = dropped = k = 0
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        if w.queued >= 2 * len(names):  # a short queue: the writer is never starved
+            time.sleep(0.001)
+            continue
+        topic = names[k % len(names)]
+        data = frames[topic][(k // len(names)) % 4]
+        if w.put(topic, time.time_ns(), data):
+            accepted += len(data)
+        else:
+            dropped += 1
+        k += 1
+    t_stop = time.monotonic()
+    meta = w.close()
+    t_done = time.monotonic()
+    return {"compress": compress, "capacity_mb_per_s": round(accepted / MB / (t_done - t0), 1),
+            "frames": meta.messages and sum(meta.messages.values()), "dropped": dropped,
+            "drain_s": round(t_done - t_stop, 2), "seconds": round(t_done - t0, 2)}
+
+
 def _command(text: str) -> None:
     r = subprocess.run([sys.executable, "-m", "hato.cli.main", "record", *text.split(),
                         "--timeout", "30"], capture_output=True, text=True)
@@ -192,11 +259,15 @@ def run_once(out: Path, duration: float, compress: str) -> dict:
         pub.stdin.flush()
         sent = json.loads(pub.stdout.readline())
         time.sleep(1.0)  # let the last frames arrive
+        t_stop = time.monotonic()
         _command("stop")
-        # The recorder finishes the bag in the background (a compression backlog may remain).
+        # The recorder finishes the bag in the background (a compression backlog may remain):
+        # how long that takes is the drain time.
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline and not list(out.glob("*/metadata.yaml")):
-            time.sleep(0.2)
+            time.sleep(0.05)
+        drained = bool(list(out.glob("*/metadata.yaml")))
+        drain_s = time.monotonic() - t_stop
         cpu = _cpu_seconds(rec.pid)
     finally:
         pub.wait(timeout=30)
@@ -212,8 +283,9 @@ def run_once(out: Path, duration: float, compress: str) -> dict:
     lost_by = {t: n - meta.messages.get(t, 0) for t, n in sent["sent"].items()
                if n > meta.messages.get(t, 0)}
     return {"compress": compress, "camera_hz": round(cam_hz, 2), "lost": lost,
-            "queue_drops": meta.total_drops, "mb_per_s": round(size / 2**20 / secs, 1),
-            "bag_mb": round(size / 2**20, 1),
+            "queue_drops": meta.total_drops,
+            "offered_mb_per_s": round(size / MB / secs, 1), "bag_mb": round(size / MB, 1),
+            "drain_s": round(drain_s, 2) if drained else None, "drained": drained,
             "recorder_cpu_s": round(cpu, 1), "complete": meta.complete, "bag": str(bag),
             "lost_by_topic": dict(sorted(lost_by.items(), key=lambda kv: -kv[1])[:6])}
 
@@ -221,6 +293,8 @@ def run_once(out: Path, duration: float, compress: str) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--capacity-seconds", type=float, default=10.0,
+                    help="how long the writer is fed as fast as it takes frames")
     ap.add_argument("--keep", action="store_true", help="keep the bags and the dataset")
     args = ap.parse_args()
     from hato.data.build import BuildConfig, build_dataset
@@ -228,6 +302,10 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="hato-bench-rec-"))
     os.environ.setdefault("ROS_DOMAIN_ID", str(90 + os.getpid() % 5))  # outside the tests' 120-230
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    capacity = {c: writer_capacity(work / f"capacity_{c}", c, args.capacity_seconds)
+                for c in ("none", "jpeg")}
+    for c in capacity.values():
+        print(json.dumps(c))
     base = transport_baseline(min(args.duration, 10.0))
     print(json.dumps(base))
     raw = run_once(work / "raw", args.duration, "none")
@@ -245,12 +323,17 @@ def main() -> int:
     print(json.dumps({
         "record_hz_achieved": raw["camera_hz"],
         "record_drops": raw["lost"],
-        "record_mb_per_s": raw["mb_per_s"],
-        "dataset_build_mb_per_s": round(report.mb_per_s, 1),
+        "record_offered_mb_per_s": raw["offered_mb_per_s"],
+        "record_drain_s": raw["drain_s"],
+        "writer_capacity_raw_mb_per_s": capacity["none"]["capacity_mb_per_s"],
+        "writer_capacity_compressed_mb_per_s": capacity["jpeg"]["capacity_mb_per_s"],
         "compressed_hz_achieved": comp["camera_hz"],
         "compressed_drops": comp["lost"],
-        "compressed_mb_per_s": comp["mb_per_s"],
+        "compressed_offered_mb_per_s": comp["offered_mb_per_s"],
+        "compressed_drain_s": comp["drain_s"],
+        "dataset_build_mb_per_s": round(report.bytes_read / MB / max(report.seconds, 1e-9), 1),
         **base,
+        "unit": "MB = 10^6 bytes",
     }))
     return 0
 
