@@ -150,7 +150,8 @@ def test_every_role_node_is_a_ros2_run_executable():
                 except ValueError as e:
                     if (driver, source) == ("hw", "scripted") or (role, driver) in refused:
                         continue
-                    raise AssertionError(f"role {role} driver {driver} source {source}: {e}")
+                    raise AssertionError(f"role {role} driver {driver} source {source}: "
+                                         f"{e}") from e
                 built += 1
                 for spec in specs:
                     assert spec.module in executables, \

@@ -91,6 +91,14 @@ class Publisher:
     def get_subscription_count(self) -> int:
         return len(self._writer.get_matched_subscriptions())
 
+    def wait_for_all_acked(self, timeout: Any = None) -> bool:
+        """Block until every matched reliable reader has acknowledged everything published so
+        far (rclpy's method; ``timeout`` a Duration or seconds, None or negative: forever)."""
+        ns = getattr(timeout, "nanoseconds", None)
+        if ns is None:
+            ns = -1 if timeout is None else int(float(timeout) * 1e9)
+        return bool(self._writer.wait_for_acks(ns if ns >= 0 else 2**63 - 1))
+
     def destroy(self) -> None:
         delete_entity(self._writer)
 
