@@ -12,12 +12,19 @@ from typing import Any
 
 from hato.rig import CAMERAS, SIDES
 
+# How long ``hato up`` waits after SIGTERM before it kills a node: a few seconds for most, long
+# for the recorder, which finishes the open bag (a compression backlog on a busy machine can
+# take minutes) and would otherwise leave an incomplete episode.
+STOP_GRACE_S = 4.0
+RECORDER_STOP_GRACE_S = 300.0
+
 
 @dataclass(frozen=True)
 class NodeSpec:
     name: str  # node name (unique in the role)
     module: str  # python module with main(args=None)
     params: dict[str, Any] = field(default_factory=dict)
+    stop_grace_s: float = STOP_GRACE_S  # SIGTERM -> SIGKILL delay in ``hato up``
 
     def command(self, python: str, params_file: str | None = None,
                 extra: dict[str, Any] | None = None) -> list[str]:
@@ -96,7 +103,8 @@ def teleop_nodes(o: RoleOptions) -> list[NodeSpec]:
 
 def recorder_nodes(o: RoleOptions) -> list[NodeSpec]:
     return [NodeSpec("recorder", "hato.recording.recorder_node",
-                     {"output_dir": o.output_dir, **_time(o)})]
+                     {"output_dir": o.output_dir, **_time(o)},
+                     stop_grace_s=RECORDER_STOP_GRACE_S)]
 
 
 def _sim(o: RoleOptions) -> list[NodeSpec]:

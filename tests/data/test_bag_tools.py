@@ -148,9 +148,11 @@ def test_replay_publishes_into_the_graph_with_clock(make_episode, graph_domain, 
     graph.init(args=[])
     node = graph.Node("replay_listener")
     got, clock = [], []
+    # a history deep enough for the whole replay: a listener slowed down by a busy machine
+    # takes its messages late, never loses them (what replay sends is what is tested)
     node.create_subscription(get_message("sensor_msgs/msg/JointState"),
                              topics.arm_joint_states("left"), got.append,
-                             graph.topic_qos(topics.arm_joint_states("left")))
+                             graph.QoSProfile(depth=1000))
     node.create_subscription(get_message("rosgraph_msgs/msg/Clock"), topics.CLOCK,
                              lambda m: clock.append(stamp_to_ns(m.clock)),
                              graph.topic_qos(topics.CLOCK))

@@ -46,7 +46,7 @@ def test_sim_teleop_episode_round_trip(graph_domain, tmp_path, typestore):
         if role.poll() is None:
             os.killpg(role.pid, signal.SIGTERM)
             try:
-                role.wait(timeout=30)
+                role.wait(timeout=360)  # the recorder finishes its bag first
             except subprocess.TimeoutExpired:
                 os.killpg(role.pid, signal.SIGKILL)
                 role.wait()

@@ -17,7 +17,9 @@ from hato_drivers.ability_hand.client import (
 
 from hato import rig
 
-TIMEOUT = 0.1  # generous: the suite may share two cores with other work
+# A reply the simulated hand does send arrives well within this, even when the simulated hand's
+# thread waits behind other work on a busy machine (tests that expect no reply use less).
+TIMEOUT = 2.0
 
 
 @pytest.fixture(params=[False, True], ids=["plain", "stuffed"])
@@ -83,7 +85,7 @@ def test_a_hand_that_stops_answering_is_reported_once_and_recovery_too(hand_and_
     client.set_target_deg([20] * 6)
     assert client.step().reading is not None
     hand.silent = True
-    events = [client.step().event for _ in range(6)]  # 6 x 0.1 s timeouts > 0.3 s
+    events = [client.step().event for _ in range(2)]  # each timeout is longer than 0.3 s
     assert events.count("unresponsive") == 1
     assert not client.responsive
     hand.silent = False

@@ -185,3 +185,82 @@ def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
     reader.join(timeout=10)
     # both exited cleanly on SIGTERM, none killed (a kill after the grace period shows here)
     assert any("children [0, 0]" in x for x in lines), lines
+
+
+def _lines_until(p, want, timeout=60.0):
+    """Read p's stdout on a thread; return (lines, event set once ``want(lines)`` holds)."""
+    lines: list[str] = []
+    done = threading.Event()
+
+    def read() -> None:
+        for line in p.stdout:
+            lines.append(line)
+            if want(lines):
+                done.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    return lines, done
+
+
+def test_a_node_finishing_its_cleanup_ignores_a_second_sigterm(graph_domain):
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
+           + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.Popen([sys.executable, "-m", "tests.graph.slow_close_node", "--ros-args",
+                          "-p", "close_s:=1.0"], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        lines, up = _lines_until(p, lambda ls: any("up" in x for x in ls))
+        assert up.wait(60)
+        p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 30
+        while not any("closing" in x for x in lines) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        p.send_signal(signal.SIGTERM)  # e.g. a process group's, while the node cleans up
+        assert p.wait(timeout=60) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+    deadline = time.monotonic() + 10
+    while not any("closed" in x for x in lines) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert any("closed" in x for x in lines), lines
+
+
+def test_up_waits_for_each_node_for_its_own_grace_time(graph_domain, tmp_path):
+    script = tmp_path / "sup.py"
+    script.write_text(
+        "import argparse, signal, sys\n"
+        "from hato import roles\nfrom hato.cli import up\n"
+        "specs = [roles.NodeSpec('patient', 'tests.graph.slow_close_node', {'close_s': 2.0},\n"
+        "                        stop_grace_s=120.0),\n"
+        "         roles.NodeSpec('hasty', 'tests.graph.slow_close_node', {'close_s': 60.0},\n"
+        "                        stop_grace_s=1.0)]\n"
+        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
+        "                       restart=False, max_restarts=0)\n"
+        "sup = up.Supervisor(specs, a)\n"
+        "def term(*_):\n    raise KeyboardInterrupt\n"
+        "signal.signal(signal.SIGTERM, term)\n"
+        "try:\n    sup.start(); sys.exit(sup.watch())\n"
+        "except KeyboardInterrupt:\n"
+        "    code = sup.stop(0)\n"
+        "    print('children', {n: p.poll() for n, p in sup.procs.items()}, flush=True)\n"
+        "    sys.exit(code)\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
+           + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        lines, both_up = _lines_until(p, lambda ls: sum(x.strip() == "up" for x in ls) >= 2)
+        assert both_up.wait(60), lines
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=180) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+    deadline = time.monotonic() + 10
+    while not any("children" in x for x in lines) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    text = "".join(lines)
+    # the patient node finished its 2 s cleanup (longer than the hasty one's grace) and exited
+    # cleanly; the hasty one was killed once its 1 s grace was over
+    assert "'patient': 0" in text and "'hasty': -9" in text, text
+    assert "hasty did not stop within 1 s" in text

@@ -19,7 +19,7 @@ import time
 
 from hato import roles
 
-GRACE_SEC = 4.0
+GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
 
 
 def _options(args: argparse.Namespace) -> roles.RoleOptions:
@@ -83,18 +83,28 @@ class Supervisor:
             time.sleep(0.2)
 
     def stop(self, status: int) -> int:
+        """SIGTERM every node, then SIGKILL each one still running after its own grace time
+        (long for the recorder, which finishes its bag first)."""
         self.stopping = True
-        live = [p for p in self.procs.values() if p.poll() is None]
-        for sig, wait in ((signal.SIGTERM, GRACE_SEC), (signal.SIGKILL, 2.0)):
-            for p in live:
-                if p.poll() is None:
-                    p.send_signal(sig)
-            end = time.monotonic() + wait
-            while time.monotonic() < end and any(p.poll() is None for p in live):
-                time.sleep(0.05)
-            live = [p for p in live if p.poll() is None]
-            if not live:
-                break
+        grace = {s.name: getattr(s, "stop_grace_s", GRACE_SEC) for s in self.specs}
+        live = {n: p for n, p in self.procs.items() if p.poll() is None}
+        for p in live.values():
+            p.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        told = False
+        while live:
+            live = {n: p for n, p in live.items() if p.poll() is None}
+            for name, p in list(live.items()):
+                if time.monotonic() - t0 >= grace.get(name, GRACE_SEC):
+                    print(f"hato up: {name} did not stop within {grace.get(name, GRACE_SEC):g} "
+                          "s of SIGTERM: killing it", file=sys.stderr, flush=True)
+                    p.kill()
+                    p.wait(timeout=5.0)
+                    del live[name]
+            if live and not told and time.monotonic() - t0 > GRACE_SEC:
+                print(f"hato up: waiting for {', '.join(live)} to finish", flush=True)
+                told = True
+            time.sleep(0.05)
         print("hato up: all nodes stopped", flush=True)
         return status
 

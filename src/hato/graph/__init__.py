@@ -116,6 +116,19 @@ def spin_until(executor: Any, predicate: Any, timeout_sec: float) -> bool:
     return True
 
 
+def _finish_quietly_on_sigterm() -> None:
+    """While a node cleans up (a recorder finishing its bag), a further SIGTERM (a supervisor's,
+    a process group's) must not cut it short: it is reported and ignored. Ctrl-C still aborts."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def on_term(signum, _frame):
+        print("[WARN] shutting down already: finishing cleanup (SIGKILL aborts it)",
+              file=sys.stderr, flush=True)
+
+    signal.signal(signal.SIGTERM, on_term)
+
+
 def run_node(node_factory: Any, args: list[str] | None = None, *,
              multithreaded: bool = False) -> int:
     """Run one node as a program: init, spin until Ctrl-C or SIGTERM, clean up.
@@ -157,6 +170,7 @@ def run_node(node_factory: Any, args: list[str] | None = None, *,
                 pass
             finally:
                 ex.shutdown()
+            _finish_quietly_on_sigterm()
             close = getattr(node, "close", None)
             if callable(close):
                 close()

@@ -1,0 +1,31 @@
+"""A node whose shutdown takes a while (like a recorder finishing its bag), for the stop tests."""
+
+from __future__ import annotations
+
+import time
+
+from hato import graph
+
+
+class SlowClose(graph.Node):
+    def __init__(self, **kwargs):
+        super().__init__("slow_close", **kwargs)
+        self.close_s = float(self.declare_parameter("close_s", 2.0).value)
+        self.timer = self.create_timer(0.01, self.first_tick)
+
+    def first_tick(self) -> None:  # the executor is spinning: a SIGTERM now ends in close()
+        self.timer.cancel()
+        print("up", flush=True)
+
+    def close(self) -> None:
+        print("closing", flush=True)
+        time.sleep(self.close_s)
+        print("closed", flush=True)
+
+
+def main(args=None):
+    graph.run_node(SlowClose, args)
+
+
+if __name__ == "__main__":
+    main()
