@@ -150,8 +150,8 @@ def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
     script.write_text(
         "import argparse, signal, sys\n"
         "from hato import roles\nfrom hato.cli import up\n"
-        "specs = [roles.NodeSpec('r1', 'tests.graph.relay_node'),\n"
-        "         roles.NodeSpec('r2', 'tests.graph.relay_node')]\n"
+        "specs = [roles.NodeSpec('r1', 'tests.graph.slow_close_node', {'close_s': 0.0}),\n"
+        "         roles.NodeSpec('r2', 'tests.graph.slow_close_node', {'close_s': 0.0})]\n"
         "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
         "                       restart=False, max_restarts=0)\n"
         "sup = up.Supervisor(specs, a)\n"
@@ -167,16 +167,16 @@ def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
     lines: list[str] = []
     both_up = threading.Event()
 
-    def read() -> None:  # each relay prints its parameters once it is up (handlers installed)
+    def read() -> None:  # each node prints "up" once its executor spins
         for line in p.stdout:
             lines.append(line)
-            if sum('"rate"' in x for x in lines) >= 2:
+            if sum(x.strip() == "up" for x in lines) >= 2:
                 both_up.set()
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     try:
-        assert both_up.wait(60), f"the relays did not come up: {lines}"
+        assert both_up.wait(60), f"the nodes did not come up: {lines}"
         p.send_signal(signal.SIGTERM)
         assert p.wait(timeout=30) == 0
     finally:
@@ -184,7 +184,7 @@ def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
             p.kill()
     reader.join(timeout=10)
     # both exited cleanly on SIGTERM, none killed (a kill after the grace period shows here)
-    assert any("children [0, 0]" in x for x in lines), lines
+    assert any("children [0, 0]" in x for x in lines), "".join(lines)
 
 
 def _lines_until(p, want, timeout=60.0):

@@ -161,16 +161,18 @@ def run_node(node_factory: Any, args: list[str] | None = None, *,
             print(f"[FATAL] {name}: {exc}", file=sys.stderr, flush=True)
             status = 2
         if node is not None:
-            ex = (executors.MultiThreadedExecutor() if multithreaded
-                  else executors.SingleThreadedExecutor())
-            ex.add_node(node)
-            try:
+            ex = None
+            try:  # a SIGTERM at any point from here on still ends in close()
+                ex = (executors.MultiThreadedExecutor() if multithreaded
+                      else executors.SingleThreadedExecutor())
+                ex.add_node(node)
                 ex.spin()
             except (KeyboardInterrupt, executors.ExternalShutdownException):
                 pass
             finally:
-                ex.shutdown()
-            _finish_quietly_on_sigterm()
+                _finish_quietly_on_sigterm()
+                if ex is not None:
+                    ex.shutdown()
             close = getattr(node, "close", None)
             if callable(close):
                 close()
