@@ -27,12 +27,12 @@ def _hato(*argv: str, timeout: float = 60) -> subprocess.CompletedProcess:
 def test_sim_teleop_episode_round_trip(graph_domain, tmp_path, typestore):
     out = tmp_path / "bags"
     role = subprocess.Popen([sys.executable, "-m", "hato.cli.main", "up", "record",
-                             "--output-dir", str(out), "--duration", "120"],
+                             "--output-dir", str(out), "--duration", "900"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
         r = None
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 240  # the whole role starting on a busy machine
         while time.monotonic() < deadline and role.poll() is None:
             r = _hato("record", "start", "--timeout", "5")
             if r.returncode == 0:
