@@ -39,7 +39,8 @@ KeyValue = get_message("diagnostic_msgs/msg/KeyValue")
 
 def status_msg(name: str, level: int, message: str, values: dict[str, Any]) -> Any:
     msg = DiagnosticStatus()
-    msg.level = int(level)  # 0 OK, 1 WARN, 2 ERROR
+    # 0 OK, 1 WARN, 2 ERROR; a `byte` field: rclpy's generated class holds bytes of length 1
+    msg.level = bytes([int(level)]) if isinstance(msg.level, bytes) else int(level)
     msg.name, msg.message, msg.hardware_id = name, message, ""
     kvs = []
     for k, v in values.items():
