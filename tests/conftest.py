@@ -3,10 +3,8 @@ with another test, a parallel test run or a running demo on the same machine."""
 
 from __future__ import annotations
 
-import fcntl
 import os
 import sys
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,18 +18,10 @@ _DOMAINS = range(120, 231)
 
 
 def _claim_domain() -> tuple[int, int]:
-    lock_dir = Path(tempfile.gettempdir()) / "hato-test-domains"
-    lock_dir.mkdir(exist_ok=True)
+    from hato.collect import claim_domain
+
     start = os.getpid() % len(_DOMAINS)
-    for k in range(len(_DOMAINS)):
-        dom = _DOMAINS[(start + k) % len(_DOMAINS)]
-        fd = os.open(lock_dir / f"{dom}.lock", os.O_CREAT | os.O_RDWR)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return dom, fd
-        except BlockingIOError:
-            os.close(fd)
-    raise RuntimeError("no free ROS domain id for the test")
+    return claim_domain([*_DOMAINS[start:], *_DOMAINS[:start]])
 
 
 @pytest.fixture

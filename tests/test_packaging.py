@@ -145,7 +145,8 @@ def test_every_role_node_is_a_ros2_run_executable():
         for driver in roles.DRIVERS:
             built = 0
             for source in SOURCES:
-                o = roles.RoleOptions(driver=driver, source=source, record=True)
+                o = roles.RoleOptions(driver=driver, source=source, record=True,
+                                      checkpoint="runs/x/checkpoint")
                 try:
                     specs = roles.build(role, o)
                 except ValueError as e:

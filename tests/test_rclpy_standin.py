@@ -25,6 +25,8 @@ BUILTIN_PARAMETERS = {"use_sim_time", "start_type_description_service"}  # rclpy
 SIM_ROLES = [("sim", {}), ("teleop", {}), ("record", {"real_time": False})]
 if "deploy" in roles.ROLES:  # the policy node needs no checkpoint when the server is elsewhere
     SIM_ROLES.append(("deploy", {"server": "remote"}))
+# Roles whose nodes load a trained checkpoint: run with a tiny one trained for the test.
+CHECKPOINT_ROLES = ["inference-server"] if "inference-server" in roles.ROLES else []
 sys.path.insert(0, str(FACTORIES.parent))
 import hw_factories  # noqa: E402
 
@@ -83,6 +85,39 @@ def test_every_node_of_a_sim_role_runs_on_rclpy(role, options, tmp_path):
             assert declared.get(key) == value, f"{spec.name}: {key} = {declared.get(key)!r}"
 
 
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    """A policy trained for a few steps on a small synthetic dataset (seconds)."""
+    from hato_policy.config import load_config
+    from hato_policy.train import train
+
+    from hato.data import synthetic
+
+    root = tmp_path_factory.mktemp("standin_policy")
+    dataset = synthetic.write_mapped_dataset(root / "ds", episodes=4, steps=20,
+                                             image_size=(24, 32))
+    cfg = load_config("cpu-small", overrides=[
+        "model.image_size=[24,32]", "model.resnet.width=4", "model.resnet.feature_dim=8",
+        "model.mlp_hidden=32", "model.mlp_out=16", "model.unet.dims=[16,32]",
+        "model.unet.step_embed_dim=16", "train.batch_size=8", "train.warmup_steps=1",
+        "train.num_workers=0", "train.checkpoint_every=100000"])
+    return train(cfg, dataset, root / "run", max_steps=2, progress=False, log=lambda s: None)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("role", CHECKPOINT_ROLES)
+def test_the_nodes_that_load_a_checkpoint_run_on_rclpy(role, tiny_checkpoint, tmp_path):
+    options = {"checkpoint": str(tiny_checkpoint), "device": "cpu"}
+    report = _harness(tmp_path, "--role", role,
+                      *[f"--option={k}={json.dumps(v)}" for k, v in options.items()])
+    specs = roles.build(role, roles.RoleOptions(**options))
+    assert [r["module"] for r in report["runs"]] == [s.module for s in specs]
+    for run, spec in zip(report["runs"], specs, strict=True):
+        _check_run(run)
+        declared = {p["name"]: p["value"] for p in run["nodes"][0]["parameters"]}
+        assert declared.get("checkpoint") == str(tiny_checkpoint), spec.name
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("module", sorted(hw_factories.FACTORIES))
 def test_every_hardware_driver_runs_on_rclpy_against_its_test_double(module, tmp_path):
@@ -127,6 +162,8 @@ def _setup_nodes(folder: Path) -> dict[str, str]:
 def test_every_node_program_is_run_by_one_of_these_tests():
     covered = {s.module for role, opts in SIM_ROLES
                for s in roles.build(role, roles.RoleOptions(**opts))} | set(hw_factories.FACTORIES)
+    covered |= {s.module for role in CHECKPOINT_ROLES
+                for s in roles.build(role, roles.RoleOptions(checkpoint="any"))}
     programs = set()
     for role in roles.ROLES:
         for driver in roles.DRIVERS:

@@ -48,8 +48,9 @@ class EpisodeOutcome:
 
 
 def claim_domain(candidates=DOMAINS) -> tuple[int, int]:
-    """A ROS domain id no other hato demo or collection on this machine holds (id, lock fd)."""
-    lock_dir = Path(tempfile.gettempdir()) / "hato-collect-domains"
+    """A ROS domain id no other hato graph on this machine holds (id, lock fd): demos,
+    collections and the test suite all claim theirs here, each from its own range."""
+    lock_dir = Path(tempfile.gettempdir()) / "hato-domains"
     lock_dir.mkdir(exist_ok=True)
     for dom in candidates:
         fd = os.open(lock_dir / f"{dom}.lock", os.O_CREAT | os.O_RDWR)
@@ -58,7 +59,7 @@ def claim_domain(candidates=DOMAINS) -> tuple[int, int]:
             return dom, fd
         except BlockingIOError:
             os.close(fd)
-    raise RuntimeError(f"no free ROS domain id among {len(candidates)} for a record graph")
+    raise RuntimeError(f"no free ROS domain id among the {len(candidates)} candidates")
 
 
 class EpisodeDriver:

@@ -139,12 +139,15 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         buttons(primary=True, secondary=True)
         assert _wait(lambda: status[-1].episodes_discarded == 1, 10, spin)
         buttons()
-        # Episode 3: the CLI.
+        assert _wait(recording(False), 10, spin)
+        # Episode 3: the CLI. (A discarded episode leaves nothing behind, so an episode started
+        # within the same second may take its name: wait for a newer status, not a new path.)
+        seen = len(status)
         env_cli = [sys.executable, "-m", "hato.cli.main", "record"]
         r = subprocess.run(env_cli + ["start", "--meta", '{"note": "cli"}'], capture_output=True,
                            text=True, timeout=60)
         assert r.returncode == 0, r.stdout + r.stderr
-        assert _wait(lambda: recording(True)() and Path(status[-1].path) != second, 10, spin)
+        assert _wait(lambda: len(status) > seen and recording(True)(), 10, spin)
         stream(30, 200, written())
         r = subprocess.run(env_cli + ["stop", "--failure"], capture_output=True, text=True,
                            timeout=60)
