@@ -38,7 +38,7 @@ def main() -> int:
     # SIGTERM unwinds like Ctrl-C, so a running episode stops its node processes on the way out.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     out: dict[str, object] = {"seeds": args.seeds, "clock": args.clock}
-    from hato_teleop.scripted import PLANS
+    from hato_teleop.plans import PLANS
 
     tasks = []
     for spec in args.tasks:

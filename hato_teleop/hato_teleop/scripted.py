@@ -77,6 +77,14 @@ def _slerp_rot(r0: np.ndarray, r1: np.ndarray, s: float) -> np.ndarray:
     return (np.eye(3) + math.sin(a) * k + (1 - math.cos(a)) * k @ k) @ r0
 
 
+def position(t: np.ndarray) -> np.ndarray:
+    return t[:3, 3]
+
+
+def axis_x(t: np.ndarray) -> np.ndarray:
+    return t[:3, 0]
+
+
 @dataclass
 class OperatorObservation:
     """What the operator sees (all from the sim's privileged state)."""
@@ -157,8 +165,8 @@ class ScriptedOperator:
     def __init__(self, task: str, seed: int = 0, translation_scale: float =
                  DEFAULT_TRANSLATION_SCALE, quest_rotation: np.ndarray | None = None,
                  thumb_mapping: str = "relative"):
-        if task not in PLANS:
-            raise ValueError(f"no scripted operator for task {task!r}; have {sorted(PLANS)}")
+        if task not in _plans():
+            raise ValueError(f"no scripted operator for task {task!r}; have {sorted(_plans())}")
         if thumb_mapping not in ("relative", "absolute"):
             raise ValueError(f"thumb_mapping must be relative or absolute, got {thumb_mapping!r}")
         self.scale = float(translation_scale)
@@ -167,8 +175,8 @@ class ScriptedOperator:
         self.reset(task, seed)
 
     def reset(self, task: str, seed: int) -> None:
-        if task not in PLANS:
-            raise ValueError(f"no scripted operator for task {task!r}; have {sorted(PLANS)}")
+        if task not in _plans():
+            raise ValueError(f"no scripted operator for task {task!r}; have {sorted(_plans())}")
         self.task, self.seed = task, int(seed)
         self.rng = np.random.default_rng([int(seed), 4242])
         self.pace = float(self.rng.uniform(0.85, 1.2))
@@ -195,7 +203,7 @@ class ScriptedOperator:
     def step(self, obs: OperatorObservation) -> QuestFrame:
         if self.t0 is None:
             self.t0 = obs.t
-            self.plan = PLANS[self.task](obs, self.rng)
+            self.plan = _plans()[self.task](obs, self.rng)
         t = obs.t - self.t0
         if t >= self.t_engage:
             self._run_plan(obs, t)
@@ -344,153 +352,10 @@ class ScriptedOperator:
         return f
 
 
-# --- task plans ---------------------------------------------------------------------------------
+def _plans() -> dict:
+    from hato_teleop.plans import PLANS
 
-def _axis_x(t: np.ndarray) -> np.ndarray:
-    return t[:3, 0]
-
-
-def _pos(t: np.ndarray) -> np.ndarray:
-    return t[:3, 3]
-
-
-def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
-    """The right hand takes the object off the box with a wrapping grasp on one half (palm on
-    top, fingers curled over the far side, thumb behind), lifts it between the arms; the left
-    hand takes the free half the same way, the right lets go and moves away.
-
-    The thumb is aimed while the hand is in the air, then the operator lets go of the stick:
-    the fingers close the object against a thumb that holds its place. A thumb that keeps
-    chasing what it read a moment ago (the readings lag through the graph) is what lets a
-    slippery object go.
-    """
-    down = np.array([0.0, 0.0, -1.0])
-    above = 0.08 + rng.uniform(-0.01, 0.02)
-    # The finger roots stop a little short of the object's axis, the palm just above its top.
-    palm_in = -0.015 + rng.uniform(-0.003, 0.003)
-    dz = 0.007
-    # Each hand takes one half, its thumb on the middle side.
-    right_off = 0.045 + rng.uniform(-0.005, 0.005)
-    left_off = 0.045 + rng.uniform(-0.005, 0.005)
-    # Carried high and clear of the box: a held end that sags must not land on it.
-    lift_to = np.array([rng.uniform(-0.08, -0.04), -0.47 + rng.uniform(-0.02, 0.02),
-                        1.03 + rng.uniform(-0.02, 0.02)])
-    thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
-    pre = 0.3  # fingers pre-shaped while reaching
-
-    def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:
-        ax = _axis_x(o.objects["object"]).copy()
-        ax[2] = 0.0
-        ax /= np.linalg.norm(ax)
-        if (ax[0] < 0) == toward_left:
-            ax = -ax
-        fd = np.cross(ax, [0.0, 0.0, 1.0])  # horizontal, across the object
-        return ax, (fd if fd[1] < 0 else -fd)  # fingers away from the robot (-y)
-
-    def wrap(side: str, along: float, dz: float) -> Target:
-        def f(o: OperatorObservation) -> np.ndarray:
-            ax, fd = across(o, side == "left")
-            p = _pos(o.objects["object"]) + along * ax + palm_in * fd + [0.0, 0.0, dz]
-            return hand_frame(fd, down, p)
-        return f
-
-    def carried(o: OperatorObservation) -> np.ndarray:
-        out = o.grasp_world("right").copy()
-        out[:3, 3] = lift_to
-        return out
-
-    def moved(side: str, d) -> Target:
-        def f(o: OperatorObservation) -> np.ndarray:
-            out = o.grasp_world(side).copy()
-            out[:3, 3] += d
-            return out
-        return f
-
-    grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
-    grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
-    R, L = "right", "left"
-    return [
-        Phase("reach", 1.4, {R: ArmAction(wrap(R, right_off, above), grip=pre, thumb=thumb)}),
-        Phase("descend", 0.9, {R: ArmAction(wrap(R, right_off, dz), correct=False,
-                                            thumb_off=True)}, settle=0.15),
-        Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
-        Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
-        Phase("carry", 1.8, {R: ArmAction(carried, correct=False)}, settle=0.3),
-        Phase("receive_reach", 1.4, {L: ArmAction(wrap(L, left_off, above), grip=pre,
-                                                  thumb=thumb)}),
-        Phase("receive_descend", 0.8, {L: ArmAction(wrap(L, left_off, dz), correct=False,
-                                                    thumb_off=True)}, settle=0.15),
-        Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l)}, settle=0.3),
-        Phase("release", 0.6, {R: ArmAction(None, grip=0.0, thumb=(0.0, 0.0))}, settle=0.3),
-        # Straight up first: the open fingers and thumb must not drag the object along.
-        Phase("retreat", 0.8, {R: ArmAction(moved(R, [0.0, 0.0, 0.07]), correct=False)}),
-        Phase("away", 0.8, {R: ArmAction(moved(R, [-0.10, 0.02, 0.02]), correct=False)},
-              settle=1.5),
-    ]
-
-
-def _squeeze_pose(side: str, center: np.ndarray, half_width: float, gap: float) -> np.ndarray:
-    """Grasp pose with the fingers down and the palm facing ``center`` from the arm's side, the
-    palm ``gap`` away from the object's side face; the palm centre sits at ``center``'s height."""
-    sgn = 1.0 if side == "left" else -1.0  # the left hand works from +x
-    hand = hand_frame([0.0, 0.0, -1.0], [-sgn, 0.0, 0.0], np.zeros(3))
-    palm_half, palm_mid = ability_hand.PALM_HALF[1], ability_hand.PALM_Z0 + ability_hand.PALM_HALF[2]
-    hand[:3, 3] = (center + np.array([sgn * (half_width + gap), 0.0, 0.0])
-                   - hand[:3, 1] * palm_half - hand[:3, 2] * palm_mid)
-    return hand @ grasp_in_hand()
-
-
-def plan_block_stacking(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
-    """Both hands squeeze the red+blue pile between the fingers of two flat hands (fingers
-    down, palms facing), lift it, carry it over the yellow block, set it down, open, back off."""
-    from hato_sim.tasks import BlockStacking
-
-    h = BlockStacking.HALF
-    reach_down = 0.075 + rng.uniform(-0.005, 0.005)  # palm centre above the pile's middle
-    squeeze = 0.008 + rng.uniform(0.0, 0.003)
-    gap = 0.06 + rng.uniform(-0.01, 0.01)
-    lift = 0.12 + rng.uniform(-0.01, 0.02)
-    grip = float(rng.uniform(0.15, 0.25))
-
-    def at_pile(dz: float, g: float) -> dict[str, ArmAction]:
-        def make(side: str) -> Target:
-            def f(o: OperatorObservation) -> np.ndarray:
-                c = _pos(o.objects["red_block"]) + [0.0, 0.0, h + reach_down + dz]
-                return _squeeze_pose(side, c, h, g)
-            return f
-        return {s: ArmAction(make(s), correct=g > 0 and dz > 0.05) for s in rig.SIDES}
-
-    def at_target(dz: float, g: float) -> dict[str, ArmAction]:
-        def make(side: str) -> Target:
-            def f(o: OperatorObservation) -> np.ndarray:
-                c = _pos(o.objects["yellow_block"]) + [0.0, 0.0, 3 * h + reach_down + dz]
-                return _squeeze_pose(side, c, h, g)
-            return f
-        return {s: ArmAction(make(s), correct=False) for s in rig.SIDES}
-
-    def with_hand(acts: dict[str, ArmAction], grip_to: float | None) -> dict[str, ArmAction]:
-        for a in acts.values():
-            a.grip = grip_to
-            a.thumb = (0.3, 0.0)
-        return acts
-
-    return [
-        Phase("reach", 2.0, with_hand(at_pile(lift, gap), 0.0)),
-        Phase("lower", 1.0, at_pile(0.0, gap), settle=0.1),
-        Phase("squeeze", 0.8, at_pile(0.0, -squeeze), settle=0.1),
-        Phase("grip", 0.3, with_hand(at_pile(0.0, -squeeze), grip)),
-        Phase("lift", 1.5, at_pile(lift, -squeeze)),
-        Phase("carry", 2.0, at_target(0.06, -squeeze)),
-        Phase("set_down", 1.0, at_target(0.004, -squeeze), settle=0.2),
-        Phase("release", 0.8, with_hand(at_target(0.004, 0.05), 0.0)),
-        Phase("back_off", 1.0, at_target(0.15, 0.05), settle=1.0),
-    ]
-
-
-PLANS: dict[str, Callable[[OperatorObservation, np.random.Generator], list[Phase]]] = {
-    "slippery_handover": plan_slippery_handover,
-    "block_stacking": plan_block_stacking,
-}
+    return PLANS
 
 
 def make_operator(task: str, seed: int = 0, **kwargs) -> ScriptedOperator:
