@@ -98,11 +98,16 @@ class Stages:
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     env=os.environ.copy())
             assert proc.stdout is not None
-            while chunk := proc.stdout.read1(4096):
-                sys.stdout.buffer.write(chunk)
-                sys.stdout.flush()
-                log.write(chunk)
-            code = proc.wait()
+            try:
+                while chunk := proc.stdout.read1(4096):
+                    sys.stdout.buffer.write(chunk)
+                    sys.stdout.flush()
+                    log.write(chunk)
+                code = proc.wait()
+            finally:
+                if proc.poll() is None:  # interrupted: the stage stops its own node processes
+                    proc.terminate()
+                    proc.wait()
         text = log_path.read_text(errors="replace")
         if code != 0:
             tail = "\n".join(text.splitlines()[-15:])
