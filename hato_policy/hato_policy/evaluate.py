@@ -433,7 +433,8 @@ def eval_sim(args: argparse.Namespace) -> int:
                   f"checked", file=sys.stderr)
         train[c] = seeds
         union |= set(seeds)
-    seeds = choose_seeds(args.trials, union, args.seed_start, args.seeds, args.force)
+    n_trials = args.trials if args.trials is not None else len(args.seeds or []) or 10
+    seeds = choose_seeds(n_trials, union, args.seed_start, args.seeds, args.force)
     plan = EvalPlan(list(args.checkpoint), list(args.aggregate), args.task, seeds, args.init,
                     args.clock, args.record or "", args.time_limit or 0.0, args.server,
                     args.device, args.out or f"eval/{args.task}", train, fields)
@@ -452,7 +453,8 @@ def register_eval_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", nargs="+", required=True,
                    help="one or more checkpoint directories (several: an ablation table)")
     p.add_argument("--task", default="slippery_handover", help="sim task")
-    p.add_argument("--trials", type=int, default=10, help="trials per checkpoint and mode")
+    p.add_argument("--trials", type=int, default=None,
+                   help="trials per checkpoint and mode (default 10, or as many as --seeds)")
     p.add_argument("--init", choices=["default", "rare"], default="default")
     p.add_argument("--clock", choices=CLOCKS, default="real",
                    help="real: the sim runs in real time, so the model's latency costs what it "
