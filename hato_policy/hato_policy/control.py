@@ -3,17 +3,20 @@
 Per control step: with no measurement of the rig there is no command at all; before the first
 chunk of an episode, and while the server is stale (no chunk for ``server_timeout`` seconds), the
 rig holds the position measured when the hold began; otherwise the temporal ensemble's action
-(:mod:`hato_policy.ensemble`) goes through the output guards (:mod:`hato_policy.safety`). Chunks
-that fail the checks are refused and counted, and never reach the ensemble.
+(:mod:`hato_policy.ensemble`) goes through the output guards (:mod:`hato_policy.safety`: speed,
+distance from the measured joints, each arm's optional Cartesian safety box). Chunks that fail the
+checks are refused and counted, and never reach the ensemble.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from hato_teleop.safety_box import SafetyBox
 
 from hato import rig
 from hato_policy.ensemble import TemporalEnsemble
@@ -48,7 +51,8 @@ class PolicyController:
     def __init__(self, aggregate: str = "mean", horizon: int = 16,
                  rate_hz: float = rig.CONTROL_RATE_HZ, limits: Limits | None = None,
                  server_timeout: float = 1.0, exp_k: float = 0.01,
-                 open_loop_steps: int | None = None, inpaint_extra: int = 1):
+                 open_loop_steps: int | None = None, inpaint_extra: int = 1,
+                 safety_boxes: Mapping[str, SafetyBox | None] | None = None):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"control rate must be positive, got {rate_hz}")
         if not (math.isfinite(server_timeout) and server_timeout > 0):
@@ -61,7 +65,7 @@ class PolicyController:
         self.inpaint_extra = int(inpaint_extra)
         self.ensemble = TemporalEnsemble(aggregate, horizon, rig.ACTION_DIM, exp_k,
                                          open_loop_steps)
-        self.guard = ActionGuard(limits, self.period)
+        self.guard = ActionGuard(limits, self.period, safety_boxes)
         self.counters = ControlCounters()
         self.step = -1
         self.episode_start = 0

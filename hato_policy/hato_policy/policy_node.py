@@ -8,7 +8,9 @@ the step's action from the chunks received (:class:`hato_policy.control.PolicyCo
 temporal ensemble, hold before the first chunk and on a stale server, output guards), publishes
 it on /policy/action, and then publishes the step's observation (images resized to the
 checkpoint's size; with ``aggregate:=inpaint`` also the actions already committed for the steps
-the server's inference will take). Joint targets go to the arms and hands at ``command_rate_hz``,
+the server's inference will take). With ``<side>_safety_box`` set, that arm's tool stays inside
+the box (``safety_box_mode``: clip | refuse, as the IK controller's), counted on /policy/status
+and logged. Joint targets go to the arms and hands at ``command_rate_hz``,
 interpolated between successive steps, so the drivers' and the sim's watchdogs always see a live
 stream. In ``mode:=sync`` the model runs here, once per step, and no server is needed.
 The observation spec comes from the server's latched status (async) or the checkpoint (sync).
@@ -22,9 +24,10 @@ from collections import deque
 from typing import Any
 
 import numpy as np
+from hato_teleop.safety_box import BOX_MODES, SafetyBox
 
 from hato import graph, lockstep, rig, topics
-from hato.graph import Node, ParameterDescriptor, convert
+from hato.graph import Node, Parameter, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_policy import observation as ob
 from hato_policy.control import EXECUTING, REPEATING, PolicyController
@@ -77,6 +80,7 @@ class PolicyNode(Node):
                         float(p("max_deviation", 0.5, "largest arm command distance from the "
                                 "measured joints (rad)")),
                         float(p("hand_max_rate", 3.0, "hand command speed limit (0..1 per s)")))
+        boxes = self._safety_boxes()
         if self.mode not in ("async", "sync"):
             raise ValueError(f"parameter mode must be async or sync, got {self.mode!r}")
         if aggregate not in MODES:
@@ -94,7 +98,7 @@ class PolicyNode(Node):
         if self.runner is not None:
             self.spec, horizon = ob.ObservationSpec.of(self.runner), int(self.runner.horizon)
         self.core = PolicyController(aggregate, horizon, self.rate_hz, limits, server_timeout,
-                                     exp_k, min(open_loop, horizon), extra)
+                                     exp_k, min(open_loop, horizon), extra, boxes)
         self.readings = ob.RigReadings()
         self._images: dict[str, tuple[float, Any]] = {}  # raw image messages, decoded on use
         self._raw: dict[str, tuple[float, Any, Any, str]] = {}  # newest state messages
@@ -153,12 +157,39 @@ class PolicyNode(Node):
             self.create_timer(1.0 / self.rate_hz, self.control)
             self.create_timer(1.0 / command_hz, self.send_command)
         self.create_timer(1.0, self.publish_status)
-        self.get_logger().info(f"{self.mode} policy, {aggregate} aggregation, "
-                               f"{self.rate_hz:g} Hz control, {command_hz:g} Hz commands")
+        self._box_reported = (0, 0)
+        self.create_timer(5.0, self.report_box)
+        self.get_logger().info(
+            f"{self.mode} policy, {aggregate} aggregation, {self.rate_hz:g} Hz control, "
+            f"{command_hz:g} Hz commands, safety box " + (", ".join(
+                f"{s} {b.lower.tolist()}..{b.upper.tolist()} m ({b.mode})"
+                for s, b in boxes.items() if b is not None) or "off"))
 
     # --- plumbing -------------------------------------------------------------------------
     def _param(self, name: str, default: Any, text: str) -> Any:
         return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+
+    def _safety_boxes(self) -> dict[str, SafetyBox | None]:
+        mode = str(self._param("safety_box_mode", "clip", "an arm command whose tool position "
+                               f"is outside its arm's box is: {' | '.join(BOX_MODES)}"))
+        boxes = {}
+        for s in rig.SIDES:
+            values = self.declare_parameter(f"{s}_safety_box", Parameter.Type.DOUBLE_ARRAY,
+                                            ParameterDescriptor(description=(
+                                                f"optional tool position bounds in the {s} "
+                                                "arm's base frame: [x_min, y_min, z_min, x_max, "
+                                                "y_max, z_max] (m); unset = no box"))).value
+            boxes[s] = SafetyBox.from_parameter(list(values or []), mode)
+        return boxes
+
+    def report_box(self) -> None:
+        """Log the safety box's counts when they changed (at most every 5 s)."""
+        g = self.core.guard
+        now = (g.box_clipped, g.box_refused)
+        if now != self._box_reported:
+            self.get_logger().warning(f"safety box: {g.box_clipped} arm commands clipped, "
+                                      f"{g.box_refused} refused; last: {g.last_box_event}")
+            self._box_reported = now
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -389,7 +420,10 @@ class PolicyNode(Node):
         values = {"mode": self.mode, "aggregate": self.core.aggregate, "state": self.state,
                   "step": self.core.step, "chunks": c.chunks, "refused": c.refused,
                   "ignored": c.ignored, "hold_steps": c.holds,
-                  "limited": self.core.guard.limited, "latency_s": self.core.latency_s,
+                  "limited": self.core.guard.limited, "box_clipped": self.core.guard.box_clipped,
+                  "box_refused": self.core.guard.box_refused,
+                  "last_box_event": self.core.guard.last_box_event,
+                  "latency_s": self.core.latency_s,
                   "last_refusal": c.last_refusal, **self.period_stats()}
         level = 0 if self.state in (EXECUTING, REPEATING) else 1
         self.pub_status.publish(status_msg("policy_node", level, self.state, values))

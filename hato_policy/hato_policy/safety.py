@@ -5,19 +5,32 @@ A chunk is refused whole when it is not finite, has the wrong shape, or leaves t
 executed action then passes the same guards as teleop: the arm through
 :func:`hato_teleop.arm_control.limit_arm_command` (joint limits, speed limit, at most
 ``max_deviation`` from the measured joints), the hands through
-:func:`hato_teleop.hand_mapping.step_limited`.
+:func:`hato_teleop.hand_mapping.step_limited`. An arm with a Cartesian safety box
+(:mod:`hato_teleop.safety_box`, the IK controller's) then has its command's tool position
+checked by forward kinematics of the one arm model (``hato.robot.ik.ArmIK``): outside the box,
+``clip`` replaces the command by the IK's joints for the tool moved into the box (limited again),
+``refuse`` keeps the previous command; either way it is counted. A command that brings a tool
+already outside closer to the box is let through, so an arm started outside can come back.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from hato_teleop.arm_control import limit_arm_command
 from hato_teleop.hand_mapping import step_limited
+from hato_teleop.safety_box import (
+    JOINT_TOLERANCE_M,
+    SafetyBox,
+    joint_command_allowed,
+    joint_command_into_box,
+)
 
 from hato import rig
+from hato.robot.ik import ArmIK
 
 SLICES = rig.action_slices()
 
@@ -68,16 +81,25 @@ def check_chunk(actions: np.ndarray, limits: Limits | None = None) -> np.ndarray
 
 
 class ActionGuard:
-    """Limits each executed action against the previous command and the measured joints."""
+    """Limits each executed action against the previous command and the measured joints, and
+    keeps each arm's tool inside its safety box (``boxes``: side -> box, absent or None: none)."""
 
-    def __init__(self, limits: Limits, dt: float):
+    def __init__(self, limits: Limits, dt: float,
+                 boxes: Mapping[str, SafetyBox | None] | None = None):
         limits.validate()
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"control period must be positive, got {dt}")
         self.limits = limits
         self.dt = dt
+        self.boxes = {s: b for s, b in (boxes or {}).items() if b is not None}
+        for side in self.boxes:
+            rig.check_side(side)
+        self._ik = {side: ArmIK(side) for side in self.boxes}  # FK and IK of the one model
         self.previous: np.ndarray | None = None  # the last command (24,)
-        self.limited = 0  # actions changed by a limit
+        self.limited = 0  # actions changed by a speed or distance limit
+        self.box_clipped = 0  # arm commands brought back into their safety box
+        self.box_refused = 0  # arm commands refused by the box (the previous one was kept)
+        self.last_box_event = ""
 
     def hold(self, measured: np.ndarray) -> np.ndarray:
         """A command that holds the measured state (24-D, arms rad, hands 0..1); it becomes the
@@ -106,11 +128,40 @@ class ActionGuard:
         out = np.empty_like(a)
         for side in rig.SIDES:
             sl = SLICES[f"{side}_arm"]
-            out[sl] = limit_arm_command(a[sl], self.previous[sl], m[sl], lim.max_joint_velocity,
-                                        self.dt, rig.ARM_LOWER, rig.ARM_UPPER, lim.max_deviation)
+            out[sl] = self._limit_arm(a[sl], self.previous[sl], m[sl])
             sh = SLICES[f"{side}_hand"]
             out[sh] = step_limited(self.previous[sh], a[sh], lim.hand_max_rate * self.dt)
         if float(np.abs(out - a).max()) > 1e-9:
             self.limited += 1
+        for side, box in self.boxes.items():
+            sl = SLICES[f"{side}_arm"]
+            out[sl] = self._into_box(side, box, out[sl], self.previous[sl], m[sl])
         self.previous = out
         return out.copy()
+
+    def _limit_arm(self, q: np.ndarray, previous: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        lim = self.limits
+        return limit_arm_command(q, previous, measured, lim.max_joint_velocity, self.dt,
+                                 rig.ARM_LOWER, rig.ARM_UPPER, lim.max_deviation)
+
+    def _into_box(self, side: str, box: SafetyBox, q: np.ndarray, previous: np.ndarray,
+                  measured: np.ndarray) -> np.ndarray:
+        """The arm command with its tool inside the box: unchanged, clipped or the previous."""
+        ik = self._ik[side]
+        tool = ik.fk(q)[:3, 3]
+        if box.contains(tool, JOINT_TOLERANCE_M):
+            return q
+        where = f"{side} arm tool at {np.round(tool, 3).tolist()} m, outside the safety box"
+        if box.mode == "clip":
+            q_in = joint_command_into_box(q, box, ik)
+            if q_in is not None:
+                q_in = self._limit_arm(q_in, previous, measured)
+                if joint_command_allowed(q_in, previous, box, ik.fk):
+                    self.box_clipped += 1
+                    self.last_box_event = f"{where}: clipped"
+                    return q_in
+        if joint_command_allowed(q, previous, box, ik.fk):
+            return q  # closer to the box than the previous command: the way back in
+        self.box_refused += 1
+        self.last_box_event = f"{where}: refused, holding the previous command"
+        return previous.copy()

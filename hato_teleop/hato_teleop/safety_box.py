@@ -12,15 +12,18 @@ Two ways to treat a target outside the box (``mode``):
 * ``"refuse"``: the target is dropped and the caller holds its last command.
 
 A joint command (whose tool position comes from forward kinematics) cannot be clipped in
-Cartesian space: :func:`joint_command_allowed` refuses one that would put the tool outside the
-box, unless it brings a tool that is already outside closer to the box (so an arm started outside
-can always be brought back in).
+Cartesian space directly: :func:`joint_command_allowed` refuses one that would put the tool outside
+the box, unless it brings a tool that is already outside closer to the box (so an arm started
+outside can always be brought back in). A source of joint targets (the policy node) that clips
+asks the one IK for joints near its target with the tool moved into the box
+(:func:`joint_command_into_box`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -28,6 +31,16 @@ BOX_MODES = ("clip", "refuse")
 # Slack for joint commands: forward kinematics of a command clipped onto a face lands within
 # numerical noise of it.
 JOINT_TOLERANCE_M = 1e-6
+
+
+class ArmKinematics(Protocol):
+    """What the box needs of an arm's kinematics (``hato.robot.ik.ArmIK``)."""
+
+    pos_tol: float
+
+    def fk(self, q: np.ndarray) -> np.ndarray: ...
+
+    def solve(self, target: np.ndarray, q_seed: np.ndarray) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -118,3 +131,19 @@ def joint_command_allowed(q_command: np.ndarray, q_previous: np.ndarray | None,
         return False
     before = box.distance(fk(np.asarray(q_previous, dtype=float))[:3, 3])
     return box.distance(p) < before + JOINT_TOLERANCE_M
+
+
+def joint_command_into_box(q_command: np.ndarray, box: SafetyBox,
+                           ik: ArmKinematics) -> np.ndarray | None:
+    """Joints near ``q_command`` that put the tool inside ``box``: the IK, seeded with the
+    command, toward the command's own tool pose with its position clipped into the box (the
+    orientation kept). The clipped position lies the IK's position tolerance inside the faces, so
+    a converged solution cannot land outside. None when the IK does not converge."""
+    q = np.asarray(q_command, dtype=float)
+    pose = ik.fk(q)
+    margin = np.minimum(ik.pos_tol, 0.25 * (box.upper - box.lower))
+    pose[:3, 3] = np.clip(pose[:3, 3], box.lower + margin, box.upper - margin)
+    res = ik.solve(pose, q)
+    if not res.success or not box.contains(ik.fk(res.q)[:3, 3], JOINT_TOLERANCE_M):
+        return None
+    return np.asarray(res.q, dtype=float)

@@ -208,3 +208,63 @@ def test_lockstep_deploy_is_deterministic(graph_context):
     moving = np.abs(np.diff(np.array(a)[:, SL["left_arm"].start + 5])).max()
     assert moving > 0.01  # the policy moved the wrist
     np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+class LoweringRunner(DriftRunner):
+    """DriftRunner that also lowers the left arm's shoulder by 0.02 rad per step (the tool goes
+    down about 1.4 cm per step from the reset pose)."""
+
+    def predict(self, obs, prefix=None, seed=None):
+        out = super().predict(obs, prefix, seed)
+        j = SL["left_arm"].start + 1
+        out[:, j] = obs["arm_joints"][1] - 0.02 * np.arange(1, self.horizon + 1)
+        return out
+
+
+def test_the_policy_node_keeps_the_tool_inside_its_safety_box(graph_context):
+    from hato_policy.inference_server import status_values
+    from hato_policy.policy_node import PolicyNode
+    from hato_sim.sim_bridge import SimBridge
+
+    from hato.robot.ik import ArmIK
+
+    fk = ArmIK("left").fk
+    sim = SimBridge(parameter_overrides=[
+        Parameter("task", value="slippery_handover"), Parameter("camera_height", value=48),
+        Parameter("camera_width", value=64), Parameter("camera_names", value=["head"]),
+        Parameter("publish_depth", value=False)])
+    p0 = fk(sim.sim.arm_q("left"))[:3, 3]
+    floor = p0[2] - 0.01
+    box = [float(v) for v in (*(p0[:2] - 1.0), floor, *(p0 + 1.0))]
+    policy = PolicyNode(runner=LoweringRunner(delay=0.0), parameter_overrides=[
+        Parameter("mode", value="sync"), Parameter("aggregate", value="latest"),
+        Parameter("left_safety_box", value=box)])
+    status, commanded = [], []
+    sim.create_subscription(get_message("diagnostic_msgs/msg/DiagnosticStatus"),
+                            topics.POLICY_STATUS, lambda m: status.append(status_values(m)), 10)
+    sim.create_subscription(get_message("sensor_msgs/msg/JointState"),
+                            topics.arm_joint_command("left"),
+                            lambda m: commanded.append(fk(np.array(m.position))[2, 3]), 50)
+    ex = executors.SingleThreadedExecutor()
+    for n in (sim, policy):
+        ex.add_node(n)
+    lowest = np.inf
+
+    def clipped_and_reported() -> bool:
+        nonlocal lowest
+        lowest = min(lowest, fk(sim.sim.arm_q("left"))[2, 3])
+        return any(int(s["box_clipped"]) >= 5 for s in status)
+
+    try:
+        assert _spin(ex, clipped_and_reported, 40.0), (policy.state, policy.core.guard.box_clipped)
+    finally:
+        ex.shutdown()
+        for n in (policy, sim):
+            n.destroy_node()
+        sim.close()
+    assert policy.core.guard.boxes["left"].lower[2] == pytest.approx(floor)
+    assert "right" not in policy.core.guard.boxes
+    assert min(commanded) > floor - 1e-4  # every target sent kept the tool above the floor
+    assert min(commanded) < floor + 0.002  # and it went down to it
+    assert lowest > floor - 0.01  # the simulated arm followed (within its tracking error)
+    assert "left arm" in policy.core.guard.last_box_event
