@@ -13,6 +13,7 @@ import os
 import pty
 import select
 import threading
+import time
 import tty
 
 import numpy as np
@@ -43,6 +44,7 @@ class SimulatedAbilityHand:
         self.faults: collections.deque[str] = collections.deque()
         self.silent = False
         self.commands: list[p.PositionCommand] = []
+        self.frames: list[tuple[float, bytes]] = []  # (monotonic arrival, frame) of each command
         self.rejected_bytes = 0
         self.replies_sent = 0
         self._lock = threading.Lock()
@@ -109,6 +111,7 @@ class SimulatedAbilityHand:
             return  # another hand's frame
         with self._lock:
             self.commands.append(cmd)
+            self.frames.append((time.monotonic(), bytes(frame)))
             if self.follow_commands:
                 self.positions_deg_hw = cmd.deg_hw.copy()
             fault = self.faults.popleft() if self.faults else "ok"

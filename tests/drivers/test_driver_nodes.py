@@ -261,6 +261,83 @@ def test_hand_driver_over_pty_publishes_state_and_touch_and_sends_targets(graph_
         hand.close()
 
 
+def test_hand_driver_holds_the_measured_position_when_commands_stop(graph_context):
+    """The stale-command hold through the node: a command stream that stops makes the driver
+    send the hand's measured position (the frame on the wire) after ``command_timeout``, and say
+    so on /diagnostics (WARN); a new command is sent again and the status is OK."""
+    from hato_drivers.ability_hand import protocol as p
+    from hato_drivers.ability_hand_driver import AbilityHandDriver
+    from hato_drivers.diagnostics import WARN, level_of
+
+    measured_hw = np.array([30.0, 31.0, 32.0, 33.0, 34.0, -35.0])  # the hand stays here
+    hand = SimulatedAbilityHand(follow_commands=False, positions_deg_hw=measured_hw)
+    timeout = 0.3
+    node = AbilityHandDriver(parameter_overrides=params(
+        side="left", port=hand.path, rate=100.0, command_timeout=timeout))
+    st = topics.hand_joint_states("left")
+    probe = Probe({st: "sensor_msgs/msg/JointState",
+                   topics.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray"})
+    pub = probe.publisher(topics.hand_joint_command("left"))
+    ex = executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    ex.add_node(probe)
+
+    def frame(deg_hato):
+        return p.encode_position_command(p.to_hardware_deg(np.asarray(deg_hato, float)))
+
+    def frames_after(t0):
+        return [(t, f) for t, f in list(hand.frames) if t >= t0]
+
+    def statuses():
+        return [a.status[0] for a in probe.got[topics.DIAGNOSTICS]]
+
+    def command(deg):
+        pub.publish(convert.joint_state(rig.hand_joint_names("left"), np.deg2rad(deg)))
+        return time.monotonic()
+
+    hold = frame(p.from_hardware_deg(measured_hw))
+    first, second = [80.0, 70.0, 60.0, 50.0, 40.0, 100.0], [60.0] * 6
+    try:
+        assert spin_until(ex, lambda: len(probe.got[st]) >= 3, timeout=10.0)  # hand measured
+        # both ways matched: neither the command nor the event's one status is lost to discovery
+        assert spin_until(ex, lambda: pub.get_subscription_count() >= 1
+                          and node.pub_diag.get_subscription_count() >= 1, timeout=10.0)
+        t_sent = command(first)
+        assert spin_until(ex, lambda: any(f == frame(first) for _, f in frames_after(t_sent)),
+                          timeout=10.0)
+        # no more commands: after the timeout the measured position goes out, and is reported
+        assert spin_until(ex, lambda: any(f == hold for _, f in frames_after(t_sent)),
+                          timeout=10.0)
+        t_hold = next(t for t, f in frames_after(t_sent) if f == hold)
+        assert t_hold - t_sent >= timeout  # not before the timeout
+        assert spin_until(ex, lambda: any(level_of(s) == WARN for s in statuses()), timeout=5.0)
+        warn = next(s for s in statuses() if level_of(s) == WARN)
+        assert "holding the measured position" in warn.message
+        values = {kv.key: kv.value for kv in warn.values}
+        assert values["holding"] == "True" and values["stale_holds"] == "1"
+        assert node.client.holding
+        # it keeps holding: every frame after the first hold frame is the hold frame
+        n = len(hand.frames)
+        assert spin_until(ex, lambda: len(hand.frames) >= n + 5, timeout=5.0)
+        held = [f for t, f in frames_after(t_hold)]
+        assert held and all(f == hold for f in held)
+        # a new command: sent again, the driver reports OK
+        n_status = len(statuses())
+        t_resume = command(second)
+        assert spin_until(ex, lambda: any(f == frame(second) for _, f in frames_after(t_resume)),
+                          timeout=10.0)
+        assert spin_until(ex, lambda: any(level_of(s) == 0 for s in statuses()[n_status:]),
+                          timeout=5.0)
+        ok = {kv.key: kv.value for kv in
+              next(s for s in statuses()[n_status:] if level_of(s) == 0).values}
+        assert ok["holding"] == "False" and ok["stale_holds"] == "1"
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+        hand.close()
+
+
 def test_hand_driver_rejects_bad_parameters(graph_context):
     from hato_drivers.ability_hand_driver import AbilityHandDriver
 
