@@ -187,6 +187,48 @@ def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
     assert any("children [0, 0]" in x for x in lines), "".join(lines)
 
 
+def test_a_sigterm_inside_exec_code_still_exits_cleanly(graph_domain):
+    """A SIGTERM that interrupts code run by exec() (dataclasses, lazy imports): CPython 3.11
+    ends a process with SIGINT (-2, no traceback) after a plain KeyboardInterrupt left such code,
+    even a caught one; the node's stop exception is a subclass, so it exits 0."""
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
+           + os.environ.get("PYTHONPATH", "")}
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-m", "tests.graph.slow_close_node", "--ros-args",
+                            "-p", "sigterm_in_exec:=true", "-p", "close_s:=0.0"],
+                           capture_output=True, text=True, env=env, timeout=120)
+        assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+        assert "Traceback" not in r.stderr and "did not interrupt" not in r.stderr
+
+
+def test_up_stops_nodes_cleanly_at_any_moment_of_their_start(graph_domain, tmp_path):
+    """SIGTERM at once after start, several times, no waiting: a node still in its interpreter
+    start or imports, in its construction or spinning exits 0 every time."""
+    script = tmp_path / "sup.py"
+    script.write_text(
+        "import argparse, sys\n"
+        "from hato import roles\nfrom hato.cli import up\n"
+        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
+        "                       restart=False, max_restarts=0)\n"
+        "codes = []\n"
+        "for round in range(3):\n"
+        "    specs = [roles.NodeSpec(f'n{i}', 'tests.graph.slow_close_node', {'close_s': 0.0})\n"
+        "             for i in range(3)]\n"
+        "    sup = up.Supervisor(specs, a)\n"
+        "    sup.start()\n"
+        "    sup.stop(0)\n"
+        "    codes += [p.poll() for p in sup.procs.values()]\n"
+        "print('codes', codes, flush=True)\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
+           + os.environ.get("PYTHONPATH", "")}
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
+                       timeout=240)
+    assert r.returncode == 0, r.stderr[-3000:]
+    line = next(x for x in r.stdout.splitlines() if x.startswith("codes"))
+    assert line == "codes " + str([0] * 9), (line, r.stderr[-3000:])
+    assert "killing it" not in r.stderr  # none needed the SIGKILL after the grace time
+
+
 def _lines_until(p, want, timeout=60.0):
     """Read p's stdout on a thread; return (lines, event set once ``want(lines)`` holds)."""
     lines: list[str] = []

@@ -1,8 +1,9 @@
 """``hato up <role>``: start the node set of a role and supervise it (no launch files).
 
 One process per node by default (``--single-process`` runs them all in this one). Ctrl-C or
-SIGTERM stops every node: SIGTERM first (rclpy and hato nodes shut down cleanly on it),
-SIGKILL after a grace period. A node that
+SIGTERM stops every node: SIGTERM first (rclpy and hato nodes shut down cleanly on it, with exit
+status 0, even one that is still starting: nodes start with the stop signals held until their
+handlers are in place), SIGKILL after a grace period. A node that
 dies is reported and the role exits non-zero, unless ``--restart`` is given.
 """
 
@@ -18,6 +19,7 @@ import sys
 import time
 
 from hato import roles
+from hato.stop_signals import Terminated, install_stop_handlers, stop_signals_held
 
 GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
 
@@ -50,7 +52,9 @@ class Supervisor:
 
     def _start(self, spec: roles.NodeSpec) -> None:
         cmd = spec.command(sys.executable, self.args.params_file) + _extra_ros_args(self.args)
-        self.procs[spec.name] = subprocess.Popen(cmd, env=os.environ.copy())
+        cmd[1:2] = ["-m", "hato.node_program"]  # python -m hato.node_program MODULE ...
+        with stop_signals_held():  # a stop sent while the node starts up waits for its handlers
+            self.procs[spec.name] = subprocess.Popen(cmd, env=os.environ.copy())
 
     def start(self) -> None:
         for spec in self.specs:
@@ -126,7 +130,7 @@ def _node_class(module_name: str):
 
 
 def _interrupt(_signum, _frame) -> None:
-    raise KeyboardInterrupt
+    raise Terminated  # not KeyboardInterrupt itself: see hato.stop_signals
 
 
 def run_single_process(specs: list[roles.NodeSpec], args: argparse.Namespace) -> int:
@@ -168,7 +172,10 @@ def up(args: argparse.Namespace) -> int:
     if args.single_process:
         return run_single_process(specs, args)
     sup = Supervisor(specs, args)
-    signal.signal(signal.SIGTERM, _interrupt)
+    # SIGTERM and Ctrl-C stop the nodes; a further SIGTERM while they stop must not cut that
+    # short (the nodes would be left running)
+    install_stop_handlers(on_repeated_term=lambda: print(
+        "hato up: stopping the nodes already", file=sys.stderr, flush=True))
     try:
         sup.start()
         return sup.watch()

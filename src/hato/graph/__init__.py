@@ -26,6 +26,12 @@ from hato.graph.qos import (
     qos_profile_sensor_data,
     qos_profile_system_default,
 )
+from hato.stop_signals import (
+    Interrupted,
+    Terminated,
+    install_stop_handlers,
+    stop_signals_held,
+)
 
 if backend.name() == "rclpy":  # pragma: no cover - needs a ROS 2 install
     import rclpy as _rclpy
@@ -123,79 +129,84 @@ def spin_until(executor: Any, predicate: Any, timeout_sec: float) -> bool:
     return True
 
 
+def _warn_cleaning_up() -> None:
+    print("[WARN] shutting down already: finishing cleanup (SIGKILL aborts it)",
+          file=sys.stderr, flush=True)
+
+
 def _finish_quietly_on_sigterm() -> None:
     """While a node cleans up (a recorder finishing its bag), a further SIGTERM (a supervisor's,
     a process group's) must not cut it short: it is reported and ignored. Ctrl-C still aborts."""
     if threading.current_thread() is not threading.main_thread():
         return
-
-    def on_term(signum, _frame):
-        print("[WARN] shutting down already: finishing cleanup (SIGKILL aborts it)",
-              file=sys.stderr, flush=True)
-
-    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGTERM, lambda _signum, _frame: _warn_cleaning_up())
 
 
 def run_node(node_factory: Any, args: list[str] | None = None, *,
              multithreaded: bool = False) -> int:
     """Run one node as a program: init, spin until Ctrl-C or SIGTERM, clean up.
 
-    A node whose construction fails (a wrong parameter, a missing device) prints one clear line
-    and exits with status 2 instead of a traceback.
+    Exit status: 0 after a SIGTERM or Ctrl-C at any moment (before, during or after the node's
+    construction: whatever exists is closed and destroyed; ``hato up`` starts nodes through
+    :mod:`hato.node_program` with both signals held, so even one sent while the interpreter
+    starts or imports ends in a status 0). A node whose construction fails (a wrong parameter,
+    a missing device) or a malformed command line prints one clear line and exits with status 2
+    instead of a traceback.
     """
     argv = list(sys.argv if args is None else args)
     name = getattr(node_factory, "__name__", "node")
-    try:
-        init(args=argv)
-    except ValueError as exc:  # malformed --ros-args, a bad ROS_DOMAIN_ID
-        print(f"[FATAL] {name}: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
-    def on_term(signum, _frame):
-        raise KeyboardInterrupt
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, on_term)
-        # A node started in the background of a shell inherits an ignored SIGINT; take it back.
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    node = None
+    node = ex = None
     status = 0
+    main = threading.current_thread() is threading.main_thread()
     try:
+        if main:
+            install_stop_handlers(on_repeated_term=_warn_cleaning_up, node=True)
         try:
-            node = node_factory()
-        except KeyboardInterrupt:
-            node = None
-        except Exception as exc:  # noqa: BLE001 - the message is the interface here
+            init(args=argv)
+        except ValueError as exc:  # malformed --ros-args, a bad ROS_DOMAIN_ID
             print(f"[FATAL] {name}: {exc}", file=sys.stderr, flush=True)
             status = 2
+        if main:  # again: rclpy's init installs handlers of its own
+            install_stop_handlers(on_repeated_term=_warn_cleaning_up, node=True)
+        if status == 0:
+            try:
+                node = node_factory()
+            except Exception as exc:  # noqa: BLE001 - the message is the interface here
+                print(f"[FATAL] {name}: {exc}", file=sys.stderr, flush=True)
+                status = 2
         if node is not None:
-            ex = None
-            try:  # a SIGTERM at any point from here on still ends in close()
-                ex = (executors.MultiThreadedExecutor() if multithreaded
-                      else executors.SingleThreadedExecutor())
-                ex.add_node(node)
-                ex.spin()
-            except (KeyboardInterrupt, executors.ExternalShutdownException):
-                pass
-            finally:
-                _finish_quietly_on_sigterm()
-                if ex is not None:
-                    ex.shutdown()
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
+            ex = (executors.MultiThreadedExecutor() if multithreaded
+                  else executors.SingleThreadedExecutor())
+            ex.add_node(node)
+            ex.spin()
+    except (KeyboardInterrupt, executors.ExternalShutdownException):
+        pass  # a stop: the cleanup below runs whenever it came
     finally:
-        if node is not None:
-            node.destroy_node()
-        if ok():
-            shutdown()
+        try:
+            _finish_quietly_on_sigterm()
+        except Terminated:  # the first SIGTERM arrived on the way here: it is being obeyed
+            _finish_quietly_on_sigterm()
+        _clean_up(ex, node)
     if status:
         raise SystemExit(status)
     return status
+
+
+def _clean_up(ex: Any, node: Any) -> None:
+    if ex is not None:
+        ex.shutdown()
+    if node is not None:
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        node.destroy_node()
+    if ok():
+        shutdown()
 
 
 __all__ = [
     "DurabilityPolicy", "HistoryPolicy", "Node", "Parameter", "ParameterDescriptor", "QoSProfile",
     "ReliabilityPolicy", "backend", "executors", "init", "ok", "qos", "qos_profile_sensor_data",
     "qos_profile_system_default", "remove_ros_args", "run_node", "shutdown", "spin", "spin_once",
-    "spin_until", "topic_qos", "try_shutdown",
+    "spin_until", "stop_signals_held", "topic_qos", "try_shutdown", "Interrupted", "Terminated",
 ]
