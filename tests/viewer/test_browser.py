@@ -123,18 +123,27 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
 
     web, grpc = _free_port(), _free_port()
     cmd = [sys.executable, "-m", "hato.cli.main", "up", "teleop", "--view", "--view-port",
-           str(web), "--view-grpc-port", str(grpc), "-p", "viewer:image_rate_hz:=2.0",
-           "-p", "viewer:state_rate_hz:=5.0",
+           str(web), "--view-grpc-port", str(grpc), "-p", "viewer:image_rate_hz:=1.0",
+           "-p", "viewer:state_rate_hz:=1.0", "-p", "sim_bridge:camera_hz:=1.0",
            "-p", "sim_bridge:camera_height:=240", "-p", "sim_bridge:camera_width:=320",
            "--duration", "480"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     lines: list[str] = []
     _follow(proc, lines)
+    start = time.monotonic()
+    stages: dict[str, float] = {}  # seconds from start to each stage, in failure messages
+
+    def reached(stage: str) -> None:
+        stages[stage] = round(time.monotonic() - start, 1)
+        print(f"{stage} after {stages[stage]} s", flush=True)
+
     try:
         url = _wait_for_line(proc, r"http://localhost:\d+/\?url=\S+", 60.0, lines)
         assert f":{web}/" in url
+        reached("viewer up")
         _wait_for_camera_frames(90.0)
+        reached("camera frames")
         with sync_playwright() as pw:
             browser = pw.chromium.launch_persistent_context(  # a fresh, empty profile
                 str(tmp_path / "profile"), executable_path=chromium, headless=True,
@@ -142,11 +151,13 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
             try:
                 page = browser.new_page()
                 page.goto(url, wait_until="load", timeout=60_000)
+                reached("page loaded")
                 cdp = page.context.new_cdp_session(page)
 
                 def shot() -> bytes:
                     # CDP's capture does not wait for web fonts (Playwright's screenshot can hang
                     # on a page whose canvas repaints continuously).
+                    stages["shots"] = stages.get("shots", 0) + 1
                     return base64.b64decode(cdp.send("Page.captureScreenshot",
                                                      {"format": "png"})["data"])
 
@@ -154,8 +165,10 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
                 deadline = t0 + 240.0  # software WebGL on a busy machine is slow
                 first = shot()
                 while not _scene(_decode(first)):
-                    assert time.monotonic() < deadline, "the camera panels never showed frames"
+                    assert time.monotonic() < deadline, \
+                        f"the camera panels never showed frames ({stages})"
                     first = shot()
+                reached("scene")
                 before = _panels(_decode(first), COLOUR_ROW)
                 while True:
                     later = shot()
@@ -166,7 +179,8 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
                     if _scene(img) and max(change) > 1.0:
                         print(f"scene after {time.monotonic() - t0:.1f} s, change {change}")
                         break
-                    assert time.monotonic() < deadline, f"camera panels did not change ({change})"
+                    assert time.monotonic() < deadline, \
+                        f"camera panels did not change ({change}, {stages})"
             finally:
                 browser.close()
         (tmp_path / "viewer.png").write_bytes(later)
