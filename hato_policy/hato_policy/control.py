@@ -72,6 +72,7 @@ class PolicyController:
         self.last_chunk_time = -math.inf
         self._hold: np.ndarray | None = None  # the command held since the hold began
         self._sent: dict[int, float] = {}  # step -> when its observation was sent
+        self._in_flight: tuple[int, float] | None = None  # (step, sent) not answered yet
         self._round_trips: deque[float] = deque(maxlen=10)
 
     @property
@@ -92,16 +93,30 @@ class PolicyController:
         self.last_chunk_time = -math.inf
         self._hold = None
         self._sent.clear()
+        self._in_flight = None
 
     def observation_sent(self, step: int, now: float) -> None:
         self._sent[step] = now
+        self._in_flight = (step, now)
         for s in [s for s in self._sent if s < step - 4 * self.horizon]:
             del self._sent[s]
+
+    def observation_due(self, now: float) -> bool:
+        """Whether to send an observation now: not while the last one is unanswered, unless it
+        is older than three control periods or twice the measured round trip (lost, or the
+        server restarted)."""
+        if self._in_flight is None:
+            return True
+        lat = self.latency_s
+        resend = max(3.0 * self.period, 2.0 * lat if math.isfinite(lat) else 0.0)
+        return now - self._in_flight[1] >= resend
 
     def on_chunk(self, start: int, actions: np.ndarray, now: float) -> bool:
         """Take a chunk predicted from the observation of step ``start``. False when refused
         (bad values: counted in ``refused``) or unusable (``ignored``)."""
         self.counters.chunks += 1
+        if self._in_flight is not None and start >= self._in_flight[0]:
+            self._in_flight = None  # answered: the next tick may send again
         try:
             a = check_chunk(actions, self.limits)
             if a.shape[0] > self.horizon:

@@ -305,9 +305,10 @@ class PolicyNode(Node):
         self._tick_times.append(time.monotonic())
         now = self._now() if now is None else now
         self._refresh()
-        obs = self._observation(now) if self.spec is not None else None
-        if self.mode == "sync" and obs is not None:
-            self._predict_here(obs, now)
+        if self.mode == "sync" and self.spec is not None:
+            obs = self._observation(now)
+            if obs is not None:
+                self._predict_here(obs, now)
         tick = self.core.tick(now, self._measured(now))
         if tick.state != self.state:
             self.state = tick.state
@@ -323,13 +324,23 @@ class PolicyNode(Node):
             self.send_command(now)
         else:  # no fresh measurement of the rig: stop streaming targets (the drivers hold)
             self._cmd_prev = self._cmd = None
-        if self.mode == "async" and obs is not None:
-            msg = ob.encode(self.core.step, obs, self.spec, self.core.prefix(self.core.step),
-                            self.get_clock().now().to_msg())
-            self.pub_obs.publish(msg)
-            self.core.observation_sent(self.core.step, now)
+        if self.mode == "async" and self.spec is not None:
+            # After the command: assembling and encoding the images must not delay it. Only one
+            # observation in flight (the server would drop it for a newer one anyway), except
+            # in lockstep, where every tick's observation is the one the tick waits on.
+            if self.lockstep or self.core.observation_due(now):
+                self._send_observation(now)
         elif self.spec is None and self.mode == "async":
             self._say("no inference server status yet: waiting for the server")
+
+    def _send_observation(self, now: float) -> None:
+        obs = self._observation(now)
+        if obs is None:
+            return
+        msg = ob.encode(self.core.step, obs, self.spec, self.core.prefix(self.core.step),
+                        self.get_clock().now().to_msg())
+        self.pub_obs.publish(msg)
+        self.core.observation_sent(self.core.step, now)
 
     def _predict_here(self, obs: dict[str, np.ndarray], now: float) -> None:
         step = self.core.step + 1  # the step about to be executed

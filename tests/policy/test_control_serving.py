@@ -123,6 +123,28 @@ def test_inpaint_prefix_covers_the_measured_latency_plus_one_step():
     assert PolicyController("mean").prefix(0) is None
 
 
+def test_one_observation_in_flight_until_answered_or_lost():
+    core = PolicyController("mean", rate_hz=30.0)
+    m = measured()
+    assert core.observation_due(0.0)
+    core.tick(0.0, m)
+    core.observation_sent(0, 0.0)
+    assert not core.observation_due(1 / 30)  # unanswered: the tick sends nothing
+    assert core.on_chunk(0, chunk_from(m), now=0.05)
+    assert core.observation_due(0.05)  # answered: the next tick sends again
+    core.observation_sent(2, 2 / 30)
+    # the round trip was 50 ms: an observation unanswered for 100 ms (three 30 Hz periods
+    # here) counts as lost and is sent again
+    assert not core.observation_due(2 / 30 + 0.09)
+    assert core.observation_due(2 / 30 + 0.1)
+    # a chunk from an older observation does not answer the newer one
+    core.observation_sent(5, 0.2)
+    core.on_chunk(4, chunk_from(m), now=0.21)
+    assert not core.observation_due(0.22)
+    core.new_episode()
+    assert core.observation_due(0.23)
+
+
 def test_the_slot_keeps_only_the_newest_observation():
     slot = LatestSlot()
     for step in range(5):
