@@ -65,6 +65,9 @@ class EvalPlan:
     out: str = "eval"
     train_seeds: dict[str, list[int]] = field(default_factory=dict)
     obs_spec: dict[str, tuple[list[str], tuple[int, int]]] = field(default_factory=dict)
+    # checkpoint -> the camera size the sim renders at: the size its training images were
+    # recorded at (the policy node then resizes them exactly as the dataset builder did)
+    render_size: dict[str, tuple[int, int]] = field(default_factory=dict)
 
 
 # --- seeds ------------------------------------------------------------------------------------
@@ -96,13 +99,17 @@ def choose_seeds(n: int, train_seeds: set[int], start: int | None = None,
     return seeds
 
 
-def checkpoint_info(path: str) -> tuple[list[int], str | None, tuple[list[str], tuple[int, int]]]:
-    """(train_seeds, task, (obs_fields, image_size)) of a checkpoint."""
+def checkpoint_info(path: str) -> tuple[list[int], str | None, tuple[list[str], tuple[int, int]],
+                                        tuple[int, int] | None]:
+    """(train_seeds, task, (obs_fields, image_size), recorded camera size or None) of a
+    checkpoint."""
     from hato_policy.runner import PolicyRunner
 
     runner = PolicyRunner.from_checkpoint(path, device="cpu")
+    sizes = {tuple(int(v) for v in hw) for hw in runner.source_image_size.values()}
+    recorded = sizes.pop() if len(sizes) == 1 else None
     return ([int(s) for s in runner.train_seeds], runner.task,
-            (list(runner.obs_fields), tuple(runner.image_size)))
+            (list(runner.obs_fields), tuple(runner.image_size)), recorded)
 
 
 # --- one graph, many trials -------------------------------------------------------------------
@@ -130,11 +137,12 @@ class DeployGraph:
 
     def _camera_params(self) -> dict[str, Any]:
         """Render only the cameras the checkpoint looks at (none: no rendering at all), at the
-        size it was trained on (what ``hato demo`` records); every camera when recording."""
+        size its training images were recorded at; every camera when recording."""
         spec = self.plan.obs_spec.get(self.checkpoint)
         if spec is None:
             return {}
         fields, (h, w) = spec
+        h, w = self.plan.render_size.get(self.checkpoint, (h, w))
         size = {"camera_height": int(h), "camera_width": int(w)}
         if self.plan.record:
             return size
@@ -364,7 +372,8 @@ def summary_rows(trials: list[Trial]) -> list[dict[str, Any]]:
 def table_markdown(plan: EvalPlan, trials: list[Trial], limit: float) -> str:
     seeds = plan.seeds
     head = (f"{plan.task}, init {plan.init}, clock {plan.clock}, {len(seeds)} trials per row "
-            f"(seeds {seeds[0]}..{seeds[-1]}), time limit {limit:g} s")
+            f"(seeds {seeds[0]}..{seeds[-1]}), time limit {limit:g} s"
+            + "".join(f", cameras rendered at {h}x{w}" for h, w in set(plan.render_size.values())))
     lines = [head, "", "| checkpoint | aggregate | pickup | success | faults |",
              "|---|---|---|---|---|"]
     for r in summary_rows(trials):
@@ -422,9 +431,18 @@ def eval_sim(args: argparse.Namespace) -> int:
         raise ValueError(f"--clock must be one of {CLOCKS}")
     train: dict[str, list[int]] = {}
     fields: dict[str, tuple[list[str], tuple[int, int]]] = {}
+    render: dict[str, tuple[int, int]] = {}
     union: set[int] = set()
     for c in args.checkpoint:
-        seeds, task, fields[c] = checkpoint_info(c)
+        seeds, task, fields[c], recorded = checkpoint_info(c)
+        if args.render_size:
+            render[c] = (int(args.render_size[0]), int(args.render_size[1]))
+        elif recorded:
+            render[c] = recorded
+        else:
+            print(f"hato eval sim: {c} does not say what size its training images were "
+                  f"recorded at: rendering at the network size {fields[c][1]} (--render-size "
+                  f"H W to choose)", file=sys.stderr)
         if task and task != args.task and not args.force:
             raise ValueError(f"checkpoint {c} was trained on {task!r}, not {args.task!r} "
                              f"(--force to evaluate anyway)")
@@ -437,7 +455,7 @@ def eval_sim(args: argparse.Namespace) -> int:
     seeds = choose_seeds(n_trials, union, args.seed_start, args.seeds, args.force)
     plan = EvalPlan(list(args.checkpoint), list(args.aggregate), args.task, seeds, args.init,
                     args.clock, args.record or "", args.time_limit or 0.0, args.server,
-                    args.device, args.out or f"eval/{args.task}", train, fields)
+                    args.device, args.out or f"eval/{args.task}", train, fields, render)
     trials = run_eval(plan, progress=not args.quiet)
     limit = plan.time_limit or TIME_LIMIT_S.get(plan.task, 30.0)
     print(table_markdown(plan, trials, limit))
@@ -468,6 +486,9 @@ def register_eval_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed-start", type=int, help="seeds start, start+1, ... (default: from "
                    f"{DEFAULT_SEED_START}, skipping the training seeds)")
     p.add_argument("--seeds", type=int, nargs="+", help="explicit trial seeds")
+    p.add_argument("--render-size", type=int, nargs=2, metavar=("H", "W"),
+                   help="sim camera size (default: the size the checkpoint's training images "
+                        "were recorded at; the policy node resizes as the dataset did)")
     p.add_argument("--force", action="store_true",
                    help="evaluate on training seeds or another task's checkpoint anyway")
     p.add_argument("--time-limit", type=float, help="seconds of sim time per trial "

@@ -6,7 +6,7 @@ The layout is stored in every checkpoint, so a checkpoint meets a dataset (to re
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from hato.data.dataset import HatoData
@@ -46,4 +46,18 @@ def dataset_layout(config: PolicyConfig, data: HatoData,
         "train_episodes": [int(e) for e in train_episodes],
         "train_seeds": sorted({int(e["seed"]) for e in episodes if e.get("seed") is not None}),
         "root_name": data.root.name,
+        "source_image_size": source_image_size(data.episodes),
     }
+
+
+def source_image_size(episodes: Sequence[Mapping[str, Any]]) -> dict[str, list[int]]:
+    """Camera -> the [H, W] its images were recorded at (the most common over the episodes):
+    a deployment renders or captures at that size and resizes as the dataset did, so the
+    network sees the same kind of pixels it was trained on."""
+    from collections import Counter
+
+    seen: dict[str, Counter] = {}
+    for e in episodes:
+        for cam, hw in (e.get("source_image_size") or {}).items():
+            seen.setdefault(cam, Counter())[tuple(int(v) for v in hw)] += 1
+    return {cam: list(c.most_common(1)[0][0]) for cam, c in seen.items()}

@@ -40,6 +40,8 @@ class PolicyRunner:
         self.control_rate_hz: float = float(layout["rate_hz"])
         self.train_seeds: list[int] = [int(s) for s in layout.get("train_seeds", [])]
         self.task: str | None = layout.get("task")
+        # camera -> [H, W] the training images were recorded at (empty for older checkpoints)
+        self.source_image_size: dict[str, list[int]] = dict(layout.get("source_image_size") or {})
         self._shapes = {f: tuple(layout["fields"][f]) for f in self.obs_fields}
 
     @classmethod

@@ -133,6 +133,9 @@ def test_fields_cameras_and_resolution_are_options(make_episode, typestore, tmp_
     assert set(data.arrays) == {"eef_pose", "touch", "rgb_head", "action", "timestamp_ns",
                                 "episode_index"}
     assert data.arrays["rgb_head"].shape[1:] == (12, 16, 3)
+    # the size the images were recorded at is kept: a deployment renders or captures at it
+    h, w = synthetic.SynthSpec().image_shape
+    assert data.meta["episodes"][0]["source_image_size"] == {"head": [h, w]}
     with pytest.raises(ValueError, match="unknown cameras"):
         build.BuildConfig(cameras=("belly",)).validate()
     with pytest.raises(ValueError, match="unknown fields"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from hato_policy.evaluate import (
@@ -57,3 +58,23 @@ def test_results_are_a_table_json_and_a_plot(tmp_path):
     assert data["summary"][0]["success"] == 1
     assert (tmp_path / "results.png").stat().st_size > 1000
     assert table == table_markdown(plan, trials, 45.0)
+
+
+def test_the_sim_renders_at_the_size_the_training_images_were_recorded_at():
+    from hato_policy.evaluate import DeployGraph
+    from hato_policy.layout import source_image_size
+
+    eps = [{"source_image_size": {"head": [240, 320], "left_wrist": [240, 320]}},
+           {"source_image_size": {"head": [240, 320]}}, {"source_image_size": {"head": [120, 160]}},
+           {}]
+    assert source_image_size(eps) == {"head": [240, 320], "left_wrist": [240, 320]}
+    fields = ["eef_pose", "rgb_head"]
+    plan = EvalPlan(["ck"], ["mean"], "slippery_handover", [1], obs_spec={"ck": (fields, (64, 80))},
+                    render_size={"ck": (240, 320)})
+    params = DeployGraph(plan, "ck", "mean", Path("logs"))._camera_params()
+    assert (params["camera_height"], params["camera_width"]) == (240, 320)
+    assert params["camera_names"] == ["head"]
+    assert "cameras rendered at 240x320" in table_markdown(plan, [], 30.0)
+    plan.render_size = {}  # an older checkpoint: the network size
+    params = DeployGraph(plan, "ck", "mean", Path("logs"))._camera_params()
+    assert (params["camera_height"], params["camera_width"]) == (64, 80)

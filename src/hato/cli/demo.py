@@ -3,9 +3,9 @@
 Each stage is a ``hato`` command in a process of its own, its output shown here and kept in
 ``<out>/logs/<stage>.log``:
 
-1. collect   scripted demonstrations through the record role, one bag per episode
-             (``hato collect``: sim bridge, Quest reader with the scripted operator, IK arm and
-             hand controllers, recorder, each its own process)
+1. collect   scripted demonstrations through the record role, one bag per episode, cameras at
+             the network's image size (``hato collect``: sim bridge, Quest reader with the
+             scripted operator, IK arm and hand controllers, recorder, each its own process)
 2. dataset   the training dataset from the bags (``hato dataset build``)
 3. train     the policy with all modalities, within a time budget (``hato train``)
 4. evaluate  seeded trials on seeds the policy never saw, through the deploy graph (sim bridge,
@@ -181,10 +181,15 @@ def demo(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, task: str, plan: DemoPlan, out: Path, st: Stages) -> int:
-    t = st.begin("collect", f"{plan.episodes} scripted {task} episodes through the record role")
+    h, w = plan.image_size
+    t = st.begin("collect", f"{plan.episodes} scripted {task} episodes through the record role, "
+                            f"cameras at the network's {h}x{w}")
+    # Recorded at the size the network takes: the policy then sees in training exactly the
+    # pixels the evaluation renders (the sim renders at the size the data was recorded at),
+    # and small images make the recording several times cheaper than 240x320.
     collected = last_json(st.run("collect", [
         "collect", "--task", task, "--episodes", str(plan.episodes), "--out", str(out / "collect"),
-        "--keep", "success"]), "collect")
+        "--keep", "success", "--camera-height", str(h), "--camera-width", str(w)]), "collect")
     st.end("collect", t, f"{collected['successes']}/{collected['episodes']} successful, "
                          f"{collected['seconds']:.0f} s")
     if collected["successes"] == 0:
@@ -193,7 +198,6 @@ def _run(args: argparse.Namespace, task: str, plan: DemoPlan, out: Path, st: Sta
 
     t = st.begin("dataset", "building the training dataset from the bags")
     bags = sorted(str(p) for p in (out / "collect" / "bags").iterdir())
-    h, w = plan.image_size
     st.run("dataset", ["dataset", "build", *bags, "--out", str(out / "dataset"), "--size",
                        str(h), str(w), "--overwrite"])
     meta = json.loads((out / "dataset" / "meta.json").read_text())

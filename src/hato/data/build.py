@@ -350,7 +350,9 @@ def extract_episode(path: Path | str, cfg: BuildConfig, typestore: Any = None) -
                 raise bags.BagError(f"{path}: {conn.topic} is not 8-bit colour")
             out[f][rows[sel]] = _resize(img, (h, w), depth)
             img_ok[f][rows[sel]] = True
+            source_size.setdefault(f.split("_", 1)[1], list(img.shape[:2]))
 
+        source_size: dict[str, list[int]] = {}  # camera -> the size it was recorded at
         pending: dict[str, tuple[Any, int, bytes]] = {}
         for conn, stamp, raw in reader.messages(connections=list(img_conn.values())):
             nbytes += len(raw)
@@ -377,7 +379,7 @@ def extract_episode(path: Path | str, cfg: BuildConfig, typestore: Any = None) -
                 "task": meta.task if meta else "", "seed": meta.seed if meta else None,
                 "init": meta.init if meta else "", "operator": meta.operator if meta else "",
                 "success": meta.success if meta else None,
-                "drops": meta.total_drops if meta else 0}
+                "drops": meta.total_drops if meta else 0, "source_image_size": source_size}
     finally:
         reader.close()
     return EpisodeResult(out, n, int(m), info, nbytes, undecodable)
