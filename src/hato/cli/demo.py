@@ -186,7 +186,7 @@ def _run(args: argparse.Namespace, task: str, plan: DemoPlan, out: Path, st: Sta
                             f"cameras at the network's {h}x{w}")
     # Recorded at the size the network takes: the policy then sees in training exactly the
     # pixels the evaluation renders (the sim renders at the size the data was recorded at),
-    # and the bags are a fourteenth of the size of 240x320 ones.
+    # and each frame has a fifteenth of the pixels of a 240x320 one.
     collected = last_json(st.run("collect", [
         "collect", "--task", task, "--episodes", str(plan.episodes), "--out", str(out / "collect"),
         "--keep", "success", "--camera-height", str(h), "--camera-width", str(w)]), "collect")
