@@ -211,6 +211,52 @@ def test_pouring_detectors():
     assert not t.pickup_now(snap(up, [("cup", "left_hand")]))
 
 
+def test_pouring_fails_in_each_remaining_way():
+    """The ways a pouring trial ends short that test_pouring_detectors does not cover."""
+    t = WinePouring()
+    z = t.stool_top
+    cup, bottle = np.array([0.08, -0.45, z]), np.array([-0.08, -0.45, z])
+    both = {"cup": cup, "bottle": bottle}
+    names = t.bead_names()
+    in_cup = {b: cup + [0.0, 0.0, 0.02] for b in names}
+    standing = [("cup", "stool"), ("bottle", "stool")]
+    ok = snap({**both, **in_cup}, standing)
+    assert t.success_now(ok)
+    # exactly half in the cup is enough, one fewer is not
+    half = {b: (cup + [0, 0, 0.02] if i < len(names) // 2 else cup + [0.12, 0, 0.01])
+            for i, b in enumerate(names)}
+    assert t.success_now(snap({**both, **half}, standing))
+    short = {b: (cup + [0, 0, 0.02] if i < len(names) // 2 - 1 else cup + [0.12, 0, 0.01])
+             for i, b in enumerate(names)}
+    assert not t.success_now(snap({**both, **short}, standing))
+    # beads piled above the rim are not in the cup
+    heaped = {b: cup + [0.0, 0.0, t.CUP_H + 0.01] for b in names}
+    assert not t.success_now(snap({**both, **heaped}, standing))
+    # the cup knocked over (its beads counted where they lie, the cup is not upright)
+    tipped = {"cup": np.array([0.7071068, 0.0, 0.7071068, 0.0])}
+    assert not t.success_now(snap({**both, **in_cup}, standing, quat=tipped))
+    # the cup still in the left hand, though standing
+    assert not t.success_now(snap({**both, **in_cup}, [*standing, ("cup", "left_hand")]))
+    # the bottle dropped to the floor (upright, let go, still: not put back)
+    assert not t.success_now(snap({**both, **in_cup}, [("cup", "stool"), ("bottle", "floor")]))
+    # the bottle standing on nothing the detector knows (it is still in the air)
+    assert not t.success_now(snap({**both, **in_cup}, [("cup", "stool")]))
+    # the bottle still rocking after it was put down
+    assert not t.success_now(snap({**both, **in_cup}, standing, vel={"bottle": (0, 0, -0.1)}))
+    # an end state that was never worked for (no pickup) is no success, however long it lasts
+    mon = TaskMonitor(t)
+    for k in range(60):
+        mon.update(ok, 0.02 * k)
+    assert not mon.success
+    up = {"cup": cup + [0, 0, 0.1], "bottle": bottle + [0, 0, 0.1],
+          **{b: bottle + [0, 0, 0.15] for b in names}}
+    mon.update(snap(up, [("cup", "left_hand"), ("bottle", "right_hand")]), 1.3)
+    assert mon.pickup
+    for k in range(40):
+        mon.update(ok, 1.4 + 0.02 * k)
+    assert mon.success
+
+
 def test_serving_detectors():
     t = SteakServing()
     z = TABLE_TOP_Z
