@@ -1,0 +1,210 @@
+"""Can one Ability Hand lift the wine-pouring bottle (0.59 kg with its beads) at its rated torques?
+
+Constructed trials: the hand hangs from a mocap body, the task's bottle
+stands on a support in front of the palm; the thumb is set, the fingers close at full grip, the
+hand rises 12 cm. A side wrap of the body is tried over a grid of placements (gap to the palm
+pad, height along the palm) and thumb settings, and a wrap of the neck, upright and tilted as for
+a pour. Reports how many trials lifted the bottle and the best rise.
+
+Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm", "neck_lifted",
+"neck_tilted_held", "finger_torque_nm", "thumb_torque_nm"}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from hato_sim.tasks import WinePouring, make_task
+
+from hato import rig
+from hato.robot import ability_hand
+from hato_sim import scene
+
+SIDE = "right"
+# Hand frame in the world: lateral axis (x) down, so index and thumb are on top; palm normal (y)
+# along +x; fingers (z) along -y. A standing object's axis then runs across the palm, as in a
+# side wrap of a bottle.
+HAND_R = np.column_stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+@dataclass
+class GraspResult:
+    pushed_mm: float  # how far the closing hand pushed the object across the support
+    rise_mm: float  # how far the object rose while the hand rose LIFT_M (or tilted)
+    slip_mm: float  # object displacement relative to the hand over the hold
+    tilt_slip_deg: float  # object rotation relative to the hand over the hold
+    forces: dict[str, float]  # normal force (N) per hand geom on the object at the end
+
+    @property
+    def held(self) -> bool:
+        return self.rise_mm > 0.8 * LIFT_M * 1000 and self.slip_mm < 10.0
+
+
+LIFT_M = 0.12
+
+
+def build(task: str = "wine_pouring", support_z: float = 0.9) -> mujoco.MjModel:
+    """The hand on a mocap body, the task's objects, and a support whose top is ``support_z``."""
+    t = make_task(task)
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, HAND_R.ravel())
+    hand = ability_hand.hand_mjcf_body(SIDE, gravcomp=True)
+    xml = f"""<mujoco model="grasp_probe">
+<compiler angle="radian" autolimits="true"/>
+<option timestep="{scene.TIMESTEP}" integrator="implicitfast" solver="Newton" iterations="20"
+        ls_iterations="8" cone="pyramidal"/>
+<default><geom solref="0.004 1" solimp="0.95 0.99 0.001" friction="1 0.01 0.001"/></default>
+<worldbody>
+  <geom name="support" type="box" pos="0 0 {support_z - 0.01}" size="0.3 0.3 0.01" contype="1"
+        conaffinity="3"/>
+  <body name="mount" mocap="true" pos="0 0 {support_z + 0.1}" quat="{q[0]} {q[1]} {q[2]} {q[3]}">
+    {hand}
+  </body>
+  {t.mjcf()}
+</worldbody>
+<equality>{ability_hand.hand_equalities(SIDE)}</equality>
+<actuator>{scene._hand_actuators(SIDE)}</actuator>
+</mujoco>"""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def hand_targets(grip: float, flexor: float, rotator: float) -> np.ndarray:
+    """Sim joint targets for normalised grip and thumb commands (the teleop's 0..1)."""
+    norm = np.array([grip] * 4 + [flexor, rotator])
+    return ability_hand.hardware_rad_to_sim(np.deg2rad(rig.hand_norm_to_deg(norm)))
+
+
+def _body_pose(d: mujoco.MjData, b: int) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = d.xmat[b].reshape(3, 3)
+    t[:3, 3] = d.xpos[b]
+    return t
+
+
+def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexor: float,
+          rotator: float, tilt_deg: float = 0.0, obj: str = "bottle", radius: float = 0.038,
+          support_z: float = 0.9) -> GraspResult:
+    """One grasp: the object's axis ``palm_gap`` in front of the palm pad and ``along`` the
+    fingers from the hand origin, the hand ``height`` above the object's base; thumb to
+    (flexor, rotator), fingers to full grip, then lift LIFT_M (and tilt ``tilt_deg`` about the
+    finger direction, as a pour would)."""
+    t = make_task("wine_pouring")
+    d = mujoco.MjData(m)
+    # Palm pad surface: palm half thickness + the pad's full thickness.
+    pad = ability_hand.PALM_HALF[1] + 0.006
+    axis_in_hand = np.array([0.0, pad + radius + palm_gap, along])
+    c = HAND_R @ axis_in_hand  # the object's axis, world x and y (the hand stands at 0, 0)
+    d.mocap_pos[0] = [0.0, 0.0, support_z + height]
+    state = t.initial_state(np.random.default_rng(0), "default")
+    shift = np.array([c[0], c[1], support_z + 1e-4]) - state[obj][:3]
+    for name, qpos in state.items():
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_free")
+        a = m.jnt_qposadr[j]
+        d.qpos[a:a + 7] = qpos
+        if name == obj or name.startswith("bead") and obj == "bottle":
+            d.qpos[a:a + 3] += shift
+        else:  # the other object out of the way
+            d.qpos[a:a + 3] = [0.25, 0.25, support_z + 1e-4]
+    acts = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}_pos")
+            for n in rig.hand_joint_names(SIDE)]
+    ob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, obj)
+    hb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{SIDE}_hand")
+    ja = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{obj}_free")]
+    mujoco.mj_forward(m, d)
+    dt = m.opt.timestep
+    for _ in range(int(0.2 / dt)):  # the beads settle
+        mujoco.mj_step(m, d)
+    start = d.qpos[ja:ja + 3].copy()
+    open_, thumb, closed = (hand_targets(0.0, 0.0, 0.0), hand_targets(0.0, flexor, rotator),
+                            hand_targets(1.0, flexor, rotator))
+    n_thumb, n_close = int(0.6 / dt), int(0.6 / dt)
+    for k in range(n_thumb + n_close + int(0.2 / dt)):
+        if k < n_thumb:
+            d.ctrl[acts] = open_ + (k / n_thumb) * (thumb - open_)
+        else:
+            d.ctrl[acts] = thumb + min(1.0, (k - n_thumb) / n_close) * (closed - thumb)
+        mujoco.mj_step(m, d)
+    closed_at = d.qpos[ja:ja + 3].copy()
+    rel0 = np.linalg.inv(_body_pose(d, hb)) @ _body_pose(d, ob)
+    q0 = d.mocap_quat[0].copy()
+    z0 = float(d.mocap_pos[0][2])
+    n_move, n_hold = int(1.5 / dt), int(1.5 / dt)
+    for k in range(n_move + n_hold):
+        s = min(1.0, k / n_move)
+        s = s * s * (3 - 2 * s)
+        d.mocap_pos[0][2] = z0 + LIFT_M * s
+        a = math.radians(tilt_deg) * s  # about the finger direction (world -y)
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, np.array([math.cos(a / 2), 0.0, -math.sin(a / 2), 0.0]), q0)
+        d.mocap_quat[0] = q
+        mujoco.mj_step(m, d)
+    rel1 = np.linalg.inv(_body_pose(d, hb)) @ _body_pose(d, ob)
+    dr = rel1[:3, :3] @ rel0[:3, :3].T
+    ang = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(dr) - 1) / 2))))
+    forces: dict[str, float] = {}
+    for i in range(d.ncon):
+        con = d.contact[i]
+        b1, b2 = m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]
+        if (b1 == ob) == (b2 == ob):
+            continue
+        g = con.geom2 if b1 == ob else con.geom1
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        if name.startswith(SIDE):
+            f = np.zeros(6)
+            mujoco.mj_contactForce(m, d, i, f)
+            key = name[len(SIDE) + 1:]
+            forces[key] = round(forces.get(key, 0.0) + float(f[0]), 2)
+    return GraspResult(
+        pushed_mm=1000 * float(np.linalg.norm((closed_at - start)[:2])),
+        rise_mm=1000 * float(d.qpos[ja + 2] - closed_at[2]),
+        slip_mm=1000 * float(np.linalg.norm(rel1[:3, 3] - rel0[:3, 3])),
+        tilt_slip_deg=ang, forces=forces)
+
+
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a 2x2x2x2 grid instead of 3x4x3x3")
+    args = ap.parse_args()
+    m = build()
+    t = WinePouring()
+    body_r = t.BOTTLE_R + 0.004  # wall outside radius
+    neck_r = t.NECK_R + 0.004
+    gaps = (0.002, 0.012) if args.quick else (0.002, 0.010, 0.020)
+    alongs = (0.09, 0.12) if args.quick else (0.07, 0.09, 0.11, 0.13)
+    thumbs = (0.0, 1.0) if args.quick else (0.0, 0.5, 1.0)
+    body = []
+    for gap, along, fl, ro in itertools.product(gaps, alongs, thumbs, thumbs):
+        r = trial(m, gap, along, 0.085, fl, ro, radius=body_r)
+        body.append(r)
+        print(f"body gap={gap:.3f} along={along:.2f} thumb=({fl:.1f},{ro:.1f}): pushed "
+              f"{r.pushed_mm:.0f} mm, rose {r.rise_mm:.0f} mm, held={r.held} {r.forces}",
+              flush=True)
+    neck_h = t.BOTTLE_H + ability_hand.PALM_HALF[0] + 0.004  # the palm clear of the shoulder
+    neck, tilted = [], []
+    for fl, ro in ((0.6, 0.4), (0.8, 0.6)):
+        r = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r)
+        neck.append(r)
+        r2 = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r, tilt_deg=-120)
+        tilted.append(r2)
+        print(f"neck thumb=({fl},{ro}): rose {r.rise_mm:.0f} mm held={r.held}; tilted 120 deg: "
+              f"slipped {r2.slip_mm:.0f} mm / {r2.tilt_slip_deg:.0f} deg held={r2.held}",
+              flush=True)
+    print(json.dumps({
+        "body_trials": len(body), "body_lifted": sum(r.held for r in body),
+        "body_best_rise_mm": round(max(r.rise_mm for r in body), 1),
+        "neck_lifted": sum(r.held for r in neck), "neck_tilted_held": sum(r.held for r in tilted),
+        "finger_torque_nm": ability_hand.FINGER_TORQUE, "thumb_torque_nm": ability_hand.THUMB_TORQUE,
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
