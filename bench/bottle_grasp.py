@@ -1,10 +1,25 @@
 """Can one Ability Hand lift the wine-pouring bottle (0.59 kg with its beads) at its rated torques?
 
-Constructed trials: the hand hangs from a mocap body, the task's bottle
-stands on a support in front of the palm; the thumb is set, the fingers close at full grip, the
-hand rises 12 cm. A side wrap of the body is tried over a grid of placements (gap to the palm
-pad, height along the palm) and thumb settings, and a wrap of the neck, upright and tilted as for
-a pour. Reports how many trials lifted the bottle and the best rise.
+Constructed trials: the hand hangs from a mocap body (no arm: only the hand's own servos, at the
+gains and torque limits of hato.robot.ability_hand, and the rig's contact defaults are measured);
+the task's bottle stands on a support in front of the palm, its axis across the palm. Three
+families of grasp, each closed and then lifted 12 cm:
+
+- a side wrap of the body: thumb set, fingers closed at full grip, over a grid of placements (gap
+  to the palm pad, height along the palm) and thumb settings;
+- the same with the thumb aimed first, standing out of the palm as a post on the wrist side, and
+  the fingers closed part way (so that they do not overpower the thumb);
+- a wrap of the neck, lifted upright and lifted while tilting 120 degrees as a pour would.
+
+What it shows (and why): the fingers are one-DOF hooks (the distal follows at 2.06x the MCP
+angle, hato.rig.PIP_COUPLING_SLOPE) about 7.6 cm long, and they reach about 5 cm out from the palm
+pad, short of the far side of a 7.6 cm body. Their first contact is always the distal tip on the
+finger-side of the bottle, pushing it toward the wrist and away from the palm, so the standing
+bottle is shoved (or tipped) before any squeeze forms; its weight acts along its axis and can only
+be carried by friction, which needs that squeeze. Doubling the torques or raising the pad friction
+to 2 does not change that (it is the geometry). A neck wrap does squeeze (10-30 N per contact when
+the bottle cannot fall while the hand closes), but the closing thumb tips a standing bottle, and in
+a pour the body's torque about the grasp opens it.
 
 Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm", "neck_lifted",
 "neck_tilted_held", "finger_torque_nm", "thumb_torque_nm"}.
@@ -89,7 +104,8 @@ def _body_pose(d: mujoco.MjData, b: int) -> np.ndarray:
 
 def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexor: float,
           rotator: float, tilt_deg: float = 0.0, obj: str = "bottle", radius: float = 0.038,
-          support_z: float = 0.9) -> GraspResult:
+          support_z: float = 0.9, grip: float = 1.0, together: bool = False,
+          preshaped: bool = False) -> GraspResult:
     """One grasp: the object's axis ``palm_gap`` in front of the palm pad and ``along`` the
     fingers from the hand origin, the hand ``height`` above the object's base; thumb to
     (flexor, rotator), fingers to full grip, then lift LIFT_M (and tilt ``tilt_deg`` about the
@@ -116,13 +132,18 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     ob = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, obj)
     hb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{SIDE}_hand")
     ja = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{obj}_free")]
+    open_ = hand_targets(0.0, 0.0, 0.0)
+    closed = hand_targets(grip, flexor, rotator)
+    thumb = open_ if together else hand_targets(0.0, flexor, rotator)
+    if preshaped:  # the thumb was aimed on the way in: it stands where it was sent
+        qa = [m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in acts]
+        d.qpos[qa[4:]] = thumb[4:]
+        d.ctrl[acts] = thumb
     mujoco.mj_forward(m, d)
     dt = m.opt.timestep
     for _ in range(int(0.2 / dt)):  # the beads settle
         mujoco.mj_step(m, d)
     start = d.qpos[ja:ja + 3].copy()
-    open_, thumb, closed = (hand_targets(0.0, 0.0, 0.0), hand_targets(0.0, flexor, rotator),
-                            hand_targets(1.0, flexor, rotator))
     n_thumb, n_close = int(0.6 / dt), int(0.6 / dt)
     for k in range(n_thumb + n_close + int(0.2 / dt)):
         if k < n_thumb:
@@ -167,11 +188,9 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
         tilt_slip_deg=ang, forces=forces)
 
 
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a 2x2x2x2 grid instead of 3x4x3x3")
+    ap.add_argument("--quick", action="store_true", help="a smaller grid")
     args = ap.parse_args()
     m = build()
     t = WinePouring()
@@ -187,6 +206,16 @@ def main() -> int:
         print(f"body gap={gap:.3f} along={along:.2f} thumb=({fl:.1f},{ro:.1f}): pushed "
               f"{r.pushed_mm:.0f} mm, rose {r.rise_mm:.0f} mm, held={r.held} {r.forces}",
               flush=True)
+    # The thumb aimed first and standing out of the palm as a post on the wrist side, the bottle
+    # between it and the fingers, the fingers closed part way (so the thumb is not overpowered).
+    posts = itertools.product((0.001, 0.006), (0.11, 0.13) if args.quick else (0.11, 0.12, 0.13),
+                              (0.75, 1.0), (0.0, 0.25), (0.5, 1.0) if args.quick else (0.5, 0.7, 1.0))
+    for gap, along, fl, ro, grip in posts:
+        r = trial(m, gap, along, 0.085, fl, ro, radius=body_r, grip=grip, preshaped=True)
+        body.append(r)
+        print(f"body, thumb post gap={gap:.3f} along={along:.2f} thumb=({fl:.2f},{ro:.2f}) "
+              f"grip={grip:.1f}: pushed {r.pushed_mm:.0f} mm, rose {r.rise_mm:.0f} mm, "
+              f"held={r.held} {r.forces}", flush=True)
     neck_h = t.BOTTLE_H + ability_hand.PALM_HALF[0] + 0.004  # the palm clear of the shoulder
     neck, tilted = [], []
     for fl, ro in ((0.6, 0.4), (0.8, 0.6)):
