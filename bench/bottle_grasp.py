@@ -9,6 +9,8 @@ families of grasp, each closed and then lifted 12 cm:
   to the palm pad, height along the palm) and thumb settings;
 - the same with the thumb aimed first, standing out of the palm as a post on the wrist side, and
   the fingers closed part way (so that they do not overpower the thumb);
+- a few of the first closed with gravity off ("floating": the hand closed around the bottle,
+  then gravity on: does it hold?);
 - a wrap of the neck, lifted upright and lifted while tilting 120 degrees as a pour would.
 
 What it shows (and why): the fingers are one-DOF hooks (the distal follows at 2.06x the MCP
@@ -17,12 +19,14 @@ pad, short of the far side of a 7.6 cm body. Their first contact is always the d
 finger-side of the bottle, pushing it toward the wrist and away from the palm, so the standing
 bottle is shoved (or tipped) before any squeeze forms; its weight acts along its axis and can only
 be carried by friction, which needs that squeeze. Doubling the torques or raising the pad friction
-to 2 does not change that (it is the geometry). A neck wrap does squeeze (10-30 N per contact when
-the bottle cannot fall while the hand closes), but the closing thumb tips a standing bottle, and in
-a pour the body's torque about the grasp opens it.
+to 2 does not change that (it is the geometry). A 4 cm neck fits the hooks, but
+the closing thumb tips a standing bottle, a neck closed floating is lost when lifted, and in a
+pour tilt the body's torque about the grasp opens it.
 
-Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm", "neck_lifted",
-"neck_tilted_held", "finger_torque_nm", "thumb_torque_nm"}.
+Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm",
+"body_floating_trials", "body_floating_lifted", "neck_lifted", "neck_tilted_held",
+"finger_torque_nm", "thumb_torque_nm"} (neck counts over 4 trials: two thumb settings, closed
+standing and floating).
 """
 
 from __future__ import annotations
@@ -105,11 +109,13 @@ def _body_pose(d: mujoco.MjData, b: int) -> np.ndarray:
 def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexor: float,
           rotator: float, tilt_deg: float = 0.0, obj: str = "bottle", radius: float = 0.038,
           support_z: float = 0.9, grip: float = 1.0, together: bool = False,
-          preshaped: bool = False) -> GraspResult:
+          preshaped: bool = False, floating: bool = False) -> GraspResult:
     """One grasp: the object's axis ``palm_gap`` in front of the palm pad and ``along`` the
     fingers from the hand origin, the hand ``height`` above the object's base; thumb to
     (flexor, rotator), fingers to full grip, then lift LIFT_M (and tilt ``tilt_deg`` about the
-    finger direction, as a pour would)."""
+    finger direction, as a pour would). ``floating``: gravity is off while the hand closes, so
+    the object cannot be tipped or shoved off by a closing hand (the hand closed around it, then
+    gravity on: does it hold?)."""
     t = make_task("wine_pouring")
     d = mujoco.MjData(m)
     # Palm pad surface: palm half thickness + the pad's full thickness.
@@ -144,6 +150,17 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     for _ in range(int(0.2 / dt)):  # the beads settle
         mujoco.mj_step(m, d)
     start = d.qpos[ja:ja + 3].copy()
+    gravity = m.opt.gravity.copy()
+    if floating:
+        m.opt.gravity[:] = 0.0
+    try:
+        return _close_and_move(m, d, acts, open_, thumb, closed, ja, ob, hb, start, tilt_deg)
+    finally:
+        m.opt.gravity[:] = gravity
+
+
+def _close_and_move(m, d, acts, open_, thumb, closed, ja, ob, hb, start, tilt_deg) -> GraspResult:
+    dt = m.opt.timestep
     n_thumb, n_close = int(0.6 / dt), int(0.6 / dt)
     for k in range(n_thumb + n_close + int(0.2 / dt)):
         if k < n_thumb:
@@ -152,6 +169,7 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
             d.ctrl[acts] = thumb + min(1.0, (k - n_thumb) / n_close) * (closed - thumb)
         mujoco.mj_step(m, d)
     closed_at = d.qpos[ja:ja + 3].copy()
+    m.opt.gravity[:] = (0.0, 0.0, -9.81)
     rel0 = np.linalg.inv(_body_pose(d, hb)) @ _body_pose(d, ob)
     q0 = d.mocap_quat[0].copy()
     z0 = float(d.mocap_pos[0][2])
@@ -216,19 +234,29 @@ def main() -> int:
         print(f"body, thumb post gap={gap:.3f} along={along:.2f} thumb=({fl:.2f},{ro:.2f}) "
               f"grip={grip:.1f}: pushed {r.pushed_mm:.0f} mm, rose {r.rise_mm:.0f} mm, "
               f"held={r.held} {r.forces}", flush=True)
+    # Closed with gravity off (nothing can be tipped or shoved away), then gravity on and lift.
+    floating = []
+    for along, fl, ro in itertools.product((0.09, 0.11, 0.13), (0.5, 1.0), (0.4, 0.8)):
+        r = trial(m, 0.002, along, 0.085, fl, ro, radius=body_r, floating=True)
+        floating.append(r)
+        print(f"body, closed floating along={along:.2f} thumb=({fl:.1f},{ro:.1f}): pushed "
+              f"{r.pushed_mm:.0f} mm, rose {r.rise_mm:.0f} mm, held={r.held} {r.forces}",
+              flush=True)
     neck_h = t.BOTTLE_H + ability_hand.PALM_HALF[0] + 0.004  # the palm clear of the shoulder
     neck, tilted = [], []
-    for fl, ro in ((0.6, 0.4), (0.8, 0.6)):
-        r = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r)
+    for (fl, ro), float_ in itertools.product(((0.6, 0.4), (0.8, 0.6)), (False, True)):
+        r = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r, floating=float_)
         neck.append(r)
-        r2 = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r, tilt_deg=-120)
+        r2 = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r, tilt_deg=-120,
+                   floating=float_)
         tilted.append(r2)
-        print(f"neck thumb=({fl},{ro}): rose {r.rise_mm:.0f} mm held={r.held}; tilted 120 deg: "
+        print(f"neck thumb=({fl},{ro}) floating={float_}: rose {r.rise_mm:.0f} mm held={r.held}; tilted 120 deg: "
               f"slipped {r2.slip_mm:.0f} mm / {r2.tilt_slip_deg:.0f} deg held={r2.held}",
               flush=True)
     print(json.dumps({
         "body_trials": len(body), "body_lifted": sum(r.held for r in body),
         "body_best_rise_mm": round(max(r.rise_mm for r in body), 1),
+        "body_floating_trials": len(floating), "body_floating_lifted": sum(r.held for r in floating),
         "neck_lifted": sum(r.held for r in neck), "neck_tilted_held": sum(r.held for r in tilted),
         "finger_torque_nm": ability_hand.FINGER_TORQUE, "thumb_torque_nm": ability_hand.THUMB_TORQUE,
     }))
