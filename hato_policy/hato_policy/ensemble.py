@@ -9,8 +9,12 @@ Modes:
   exp        ACT's weights exp(-k * i), i = 0 the OLDEST prediction for t, normalised
   latest     the newest chunk (largest start step) that covers t
   open_loop  execute ``open_loop_steps`` steps of one chunk, then switch to the newest one
-  inpaint    like latest; the policy node also sends :meth:`committed` as a prefix with each
-             observation so the server's next chunk starts with exactly those actions
+  inpaint    the policy node sends :meth:`committed` (the plan for the steps that pass while
+             the server computes) as a prefix with each observation, so every chunk continues
+             the plan; the step's action is the mean of the chunks covering it. They all agree
+             on the committed steps (a chunk carries the plan's mean there, so adding it leaves
+             the mean unchanged) and, beyond, average samples of one continuation rather than
+             of motions started from different plans
 With nothing covering t, the last executed action is repeated (``StepAction.source ==
 "repeat"``); before any chunk there is no action at all (``"none"``: the caller holds).
 """
@@ -128,18 +132,20 @@ class TemporalEnsemble:
             if self.last_action is None:
                 return StepAction(None, "none", 0)
             return StepAction(self.last_action.copy(), "repeat", 0)
-        rows = np.stack([c.actions[step - c.start] for c in covering])
-        if self.mode == "mean":
-            a = rows.mean(axis=0)
-        elif self.mode == "exp":
-            w = np.exp(-self.exp_k * np.arange(len(rows)))  # covering is oldest first
-            a = (w[:, None] * rows).sum(axis=0) / w.sum()
-        elif self.mode in ("latest", "inpaint"):
-            a, covering = rows[-1], covering[-1:]
-        else:  # open_loop: the one chosen chunk
-            a = rows[0]
+        a, used = self._combine(step, covering)
         self.last_action = a.copy()
-        return StepAction(a, "chunk", len(covering))
+        return StepAction(a, "chunk", used)
+
+    def _combine(self, step: int, covering: list[_Chunk]) -> tuple[np.ndarray, int]:
+        """The mode's action for ``step`` from the chunks covering it (oldest first), and how
+        many predictions it combined."""
+        rows = np.stack([c.actions[step - c.start] for c in covering])
+        if self.mode in ("mean", "inpaint"):
+            return rows.mean(axis=0), len(rows)
+        if self.mode == "exp":
+            w = np.exp(-self.exp_k * np.arange(len(rows)))  # covering is oldest first
+            return (w[:, None] * rows).sum(axis=0) / w.sum(), len(rows)
+        return rows[-1], 1  # latest: the newest; open_loop: the one chosen chunk
 
     def _open_loop_chunk(self, step: int, covering: list[_Chunk]) -> _Chunk | None:
         """Keep the current chunk for ``open_loop_steps`` steps, then take the newest one (or go
@@ -157,17 +163,15 @@ class TemporalEnsemble:
 
     def committed(self, step: int, length: int) -> np.ndarray:
         """The actions the plan holds for steps ``step .. step + length - 1`` (inpaint's prefix):
-        rows of the newest chunk covering them, stopping at the first step it does not cover.
-        (0, action_dim) when there is no plan."""
-        out = np.zeros((0, self.action_dim))
-        if length <= 0:
-            return out
-        covering = [c for c in self._chunks if c.covers(step)]
-        if not covering:
-            return out
-        c = covering[-1]
-        stop = min(step + length, c.end)
-        return c.actions[step - c.start: stop - c.start].copy()
+        for each, the combination of the chunks held now that covers it (inpaint's mean),
+        stopping at the first step no chunk covers. (0, action_dim) when there is no plan."""
+        rows = []
+        for s in range(step, step + max(length, 0)):
+            covering = [c for c in self._chunks if c.covers(s)]
+            if not covering:
+                break
+            rows.append(self._combine(s, covering)[0])
+        return np.array(rows).reshape(len(rows), self.action_dim)
 
     @property
     def chunks(self) -> int:

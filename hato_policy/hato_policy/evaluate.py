@@ -456,7 +456,16 @@ def eval_sim(args: argparse.Namespace) -> int:
     plan = EvalPlan(list(args.checkpoint), list(args.aggregate), args.task, seeds, args.init,
                     args.clock, args.record or "", args.time_limit or 0.0, args.server,
                     args.device, args.out or f"eval/{args.task}", train, fields, render)
-    trials = run_eval(plan, progress=not args.quiet)
+    # The deploy graph is the evaluation's own: a ROS domain no other hato graph on this machine
+    # holds (collections, demos, tests, another evaluation), so trials never hear each other.
+    from hato.collect import claim_domain
+
+    domain, lock = claim_domain()
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    try:
+        trials = run_eval(plan, progress=not args.quiet)
+    finally:
+        os.close(lock)
     limit = plan.time_limit or TIME_LIMIT_S.get(plan.task, 30.0)
     print(table_markdown(plan, trials, limit))
     print(f"trials: {Path(plan.out) / 'trials.json'}, plot: {Path(plan.out) / 'results.png'}"

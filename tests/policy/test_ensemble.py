@@ -113,25 +113,45 @@ def test_open_loop_goes_on_with_the_current_chunk_when_nothing_newer_came():
     assert run(ens, [5]) == [32.0]
 
 
-def test_committed_prefix_comes_from_the_newest_chunk_and_stops_at_its_end():
+def test_committed_prefix_is_the_plan_and_stops_where_no_chunk_covers():
     ens = TemporalEnsemble("inpaint", horizon=4, action_dim=1)
     assert ens.committed(0, 3).shape == (0, 1)
     ens.add(0, chunk(0, 1, 2, 3))
     ens.add(1, chunk(10, 11, 12, 13))
-    assert ens.committed(2, 2)[:, 0].tolist() == [11.0, 12.0]
-    assert ens.committed(3, 5)[:, 0].tolist() == [12.0, 13.0]  # the chunk ends at step 5
+    assert ens.committed(2, 2)[:, 0].tolist() == [6.5, 7.5]  # the mean of both chunks
+    assert ens.committed(3, 5)[:, 0].tolist() == [7.5, 13.0]  # nothing covers step 5
     assert ens.committed(3, 0).shape == (0, 1)
 
 
-def test_inpaint_executes_a_chunk_that_starts_with_the_committed_prefix_without_a_jump():
+def test_inpaint_executes_the_committed_prefix_exactly_then_the_mean():
     ens = TemporalEnsemble("inpaint", horizon=4, action_dim=1)
     ens.add(0, chunk(0, 1, 2, 3))
     assert run(ens, [0]) == [0.0]
     prefix = ens.committed(1, 2)  # sent with the observation of step 1
+    assert prefix[:, 0].tolist() == [1.0, 2.0]
     new = np.concatenate([prefix, chunk(50, 60)])  # the server keeps the prefix
     assert run(ens, [1]) == [1.0]
     ens.add(1, new)
-    assert run(ens, [2, 3, 4]) == [2.0, 50.0, 60.0]
+    # step 2 was committed: no jump when the new chunk arrives; step 3 averages both chunks
+    assert run(ens, [2, 3, 4]) == [2.0, 26.5, 60.0]
+
+
+def test_inpaint_executes_every_step_as_it_was_committed_while_chunks_keep_arriving():
+    rng = np.random.default_rng(0)
+    ens = TemporalEnsemble("inpaint", horizon=8, action_dim=2)
+    d = 3  # steps that pass while the server computes
+    promised: dict[int, np.ndarray] = {}
+    ens.add(0, rng.normal(size=(8, 2)))
+    for t in range(40):
+        got = ens.action(t).action
+        if t in promised:
+            np.testing.assert_allclose(got, promised[t], atol=1e-12)
+        prefix = ens.committed(t + 1, d)
+        for i, row in enumerate(prefix):
+            promised.setdefault(t + 1 + i, row)
+        free = rng.normal(size=(8 - len(prefix), 2))  # a new sample beyond the plan
+        ens.add(t + 1, np.concatenate([prefix, free]))
+    assert len(promised) >= 38
 
 
 def test_stored_predictions_are_capped():
