@@ -153,6 +153,7 @@ def test_ur5e_driver_publishes_a_fault_refuses_commands_until_cleared(graph_cont
         status = probe.got[topics.DIAGNOSTICS][-1].status[0]
         assert "4 values, expected 6" in status.message
         assert node.servo.state.value == "fault" and ctrl.stop_calls >= 1
+        node._thread.join(timeout=10.0)  # the loop reports the fault, then ends
         assert not node._thread.is_alive()
         recv.q_length = None
         n_sent = len(ctrl.servo_calls)

@@ -76,11 +76,15 @@ def test_a_trained_checkpoint_drives_the_sim_through_the_deploy_graph(graph_doma
     def executing() -> bool:
         return any(m.message == "executing" for m in got["status"])
 
+    def prefixed() -> bool:
+        # the first chunks come from observations sent before any plan existed: no prefix yet
+        return any(m.prefix_length > 0 for m in got["chunks"])
+
     try:
         end = time.monotonic() + 80.0
         while time.monotonic() < end and up.poll() is None:
             ex.spin_once(timeout_sec=0.1)
-            if executing() and len(got["chunks"]) >= 3 and len(got["cmd"]) >= 50:
+            if executing() and len(got["chunks"]) >= 3 and len(got["cmd"]) >= 50 and prefixed():
                 break
         ex.spin_once(timeout_sec=0.5)
     finally:
@@ -95,7 +99,7 @@ def test_a_trained_checkpoint_drives_the_sim_through_the_deploy_graph(graph_doma
     assert len(got["chunks"]) >= 3, text
     c = got["chunks"][-1]
     assert (c.horizon, c.action_dim) == (16, rig.ACTION_DIM)
-    assert any(m.prefix_length > 0 for m in got["chunks"]), "inpaint sent no committed prefix"
+    assert prefixed(), "inpaint sent no committed prefix"
     # the sim bridge followed the policy's commands: the measured arm is where they point
     names = rig.arm_joint_names("left")
     q_cmd = np.array(got["cmd"][-1].position)
