@@ -112,3 +112,13 @@ def test_lockstep_deploy_puts_the_policy_node_on_the_ticks():
     real = {n.name: n for n in roles.build("deploy", roles.RoleOptions(checkpoint="c"))}
     assert "lockstep" not in real["policy_node"].params
     assert "seed_by_step" not in real["inference_server"].params
+
+
+def test_hato_up_gives_the_inference_server_time_to_finish_a_prediction():
+    import inspect
+
+    from hato_policy.serving import InferenceWorker
+
+    spec = roles.build("inference-server", roles.RoleOptions(checkpoint="ckpt"))[0]
+    worker_wait = inspect.signature(InferenceWorker.stop).parameters["timeout"].default
+    assert spec.stop_grace_s > worker_wait + 5.0  # the wait, then the node's own shutdown

@@ -17,6 +17,9 @@ from hato.rig import CAMERAS, SIDES
 # take minutes) and would otherwise leave an incomplete episode.
 STOP_GRACE_S = 4.0
 RECORDER_STOP_GRACE_S = 300.0
+# The inference server lets a prediction in progress finish (its worker waits up to 5 s, seconds
+# for one prediction on a busy CPU) before it closes.
+SERVER_STOP_GRACE_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,8 @@ def server_nodes(o: RoleOptions) -> list[NodeSpec]:
     _need_checkpoint(o, "inference-server")
     seeded = {"seed_by_step": True} if clock_of(o) == "lockstep" else {}
     return [NodeSpec("inference_server", "hato_policy.inference_server",
-                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o), **seeded})]
+                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o), **seeded},
+                     stop_grace_s=SERVER_STOP_GRACE_S)]
 
 
 def policy_nodes(o: RoleOptions) -> list[NodeSpec]:
