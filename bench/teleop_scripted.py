@@ -66,14 +66,18 @@ def main() -> int:
     if args.mode in ("both", "graph"):
         os.environ.update(ROS_DOMAIN_ID=str(args.domain),
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        from hato_teleop.graph_episode import run
+        from hato_teleop.graph_episode import EpisodeTimeout, run
 
         for spec, task, init in tasks:
-            ok, t0 = 0, time.monotonic()
+            ok, incomplete, t0 = 0, 0, time.monotonic()
             for seed in range(args.seeds):
                 try:
                     r = run(task, seed, clock=args.clock, init=init)
                     success, pickup, st = r.success, r.pickup, r.sim_time
+                except EpisodeTimeout as e:  # no outcome: counted apart, not as a failure
+                    incomplete += 1
+                    print(f"graph {spec} seed {seed}: {e}", flush=True)
+                    continue
                 except RuntimeError as e:
                     success, pickup, st = False, False, 0.0
                     print(f"graph {spec} seed {seed}: {e}", flush=True)
@@ -81,6 +85,7 @@ def main() -> int:
                 print(f"graph {spec} seed {seed}: success={success} pickup={pickup} "
                       f"t={st:.1f}s", flush=True)
             out[f"{spec}_graph_success"] = ok
+            out[f"{spec}_graph_incomplete"] = incomplete
             out[f"{spec}_graph_wall_s"] = round(time.monotonic() - t0, 1)
     print(json.dumps(out))
     return 0

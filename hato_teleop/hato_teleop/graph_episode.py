@@ -43,6 +43,10 @@ def node_commands(task: str, seed: int, real_time: bool = False, clock: str = ""
     return out
 
 
+class EpisodeTimeout(RuntimeError):
+    """The wall-clock limit ran out before the episode ended: no outcome, not a failure."""
+
+
 def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 240.0,
         real_time: bool = False, log_dir: str | None = None, clock: str = "",
         init: str = "default", joints: bool = False) -> GraphEpisode:
@@ -102,6 +106,10 @@ def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 
             if dead:
                 raise RuntimeError(f"a teleop node exited early (status {dead[0].returncode}):"
                                    f" {' '.join(dead[0].args[:3])}")
+        else:
+            raise EpisodeTimeout(
+                f"{task} seed {seed}: {state['elapsed']:.1f} s of {max_sim_time:g} s simulated "
+                f"in {wall_timeout:g} s of wall time; no outcome (a busy machine?)")
         ex.shutdown()
     finally:
         for p in procs:

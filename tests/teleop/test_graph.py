@@ -36,6 +36,15 @@ def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tm
     assert ep.success, logs
 
 
+def test_an_episode_cut_by_the_wall_clock_has_no_outcome(graph_domain):
+    from hato_teleop.graph_episode import EpisodeTimeout, run
+
+    # 22 s of simulated time cannot pass in 1 s of wall time: the episode is reported as cut
+    # short, not as a failure of the operator
+    with pytest.raises(EpisodeTimeout, match="no outcome"):
+        run("slippery_handover", 0, max_sim_time=22.0, wall_timeout=1.0, clock="lockstep")
+
+
 FAKE_ADB = textwrap.dedent('''\
     #!{python}
     """Stands in for adb: `adb [-s dev] logcat -T 0` prints oculus_reader lines, some broken."""
