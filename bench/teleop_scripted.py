@@ -56,7 +56,7 @@ def main() -> int:
             sim = Sim(task, 0, init, camera_height=48, camera_width=64)
             ok, t0 = 0, time.monotonic()
             for seed in range(args.seeds):
-                r = run_episode(task, seed, init=init, sim=sim, max_time=22.0)
+                r = run_episode(task, seed, init=init, sim=sim)
                 ok += r.success
                 print(f"inprocess {spec} seed {seed}: success={r.success} pickup={r.pickup} "
                       f"t={r.sim_time:.1f}s ik_failures={r.ik_failures}", flush=True)

@@ -361,6 +361,12 @@ class SteakServing(Task):
     tools = ("pan", "spatula")
     PAN_R, PLATE_R = 0.09, 0.10
     STEAK_HALF = (0.045, 0.032, 0.008)
+    STEAK_EDGE_R = 0.008  # the rounded edge's radius (the steak's half thickness)
+    BLADE_HALF = (0.045, 0.04, 0.001)
+    NECK_RISE = 0.05  # the handle's start above the blade's bottom
+    # A turner about 30 cm long: a hand holding the handle stays clear of the pan's rim while
+    # the blade reaches across the pan.
+    HANDLE_LEN = 0.18
 
     def mjcf(self) -> str:
         t = 0.004
@@ -372,22 +378,53 @@ class SteakServing(Task):
             + f'<geom name="pan_handle" type="capsule" fromto="{self.PAN_R + 0.01} 0 0.02 '
               f'{self.PAN_R + 0.15} 0 0.03" size="0.012" mass="0.1" rgba="0.1 0.1 0.1 1" '
               f'friction="1.2 0.01 0.001" {_OBJ}/>'))
-        sx, sy, sz = self.STEAK_HALF
-        steak = _free_body("steak", (
-            f'<geom name="steak_geom" type="box" size="{sx} {sy} {sz}" mass="0.15" '
-            f'rgba="0.45 0.2 0.12 1" friction="0.6 0.01 0.001" {_OBJ}/>'))
-        spatula = _free_body("spatula", (
-            '<geom name="spatula_blade" type="box" size="0.045 0.04 0.0015" pos="0 0 0.0015" '
-            f'mass="0.04" rgba="0.7 0.7 0.72 1" friction="0.5 0.01 0.001" {_OBJ}/>'
-            '<geom name="spatula_neck" type="capsule" fromto="0.045 0 0.003 0.08 0 0.025" '
-            f'size="0.006" mass="0.01" rgba="0.7 0.7 0.72 1" {_OBJ}/>'
-            '<geom name="spatula_handle" type="capsule" fromto="0.08 0 0.025 0.22 0 0.04" '
-            f'size="0.013" mass="0.05" rgba="0.15 0.1 0.08 1" friction="1.2 0.01 0.001" '
-            f"{_OBJ}/>"))
+        steak = _free_body("steak", self._steak_geoms())
+        spatula = _free_body("spatula", self._spatula_geoms())
         plate = _free_body("plate", (
             f'<geom name="plate_geom" type="cylinder" size="{self.PLATE_R} 0.005" pos="0 0 0.005" '
             f'mass="0.4" rgba="0.95 0.95 0.95 1" friction="0.8 0.01 0.001" {_OBJ}/>'))
         return pan + steak + spatula + plate
+
+    def _steak_geoms(self) -> str:
+        """A steak with rounded edges: a box core inside four capsules along its sides.
+
+        A cooked steak's edges are round, not cut square; a square bottom edge would meet a
+        spatula's leading edge face-on at the pan floor, and no edge could get under it.
+        """
+        sx, sy, sz = self.STEAK_HALF
+        r = self.STEAK_EDGE_R
+        cx, cy = sx - r, sy - r
+        meat = f'rgba="0.45 0.2 0.12 1" friction="0.6 0.01 0.001" {_OBJ}'
+        out = [f'<geom name="steak_geom" type="box" size="{cx:.5g} {cy:.5g} {sz}" mass="0.11" '
+               f'{meat}/>']
+        edges = [(f"-{cx:.5g} {y:.5g} 0 {cx:.5g} {y:.5g} 0") for y in (-cy, cy)]
+        edges += [(f"{x:.5g} -{cy:.5g} 0 {x:.5g} {cy:.5g} 0") for x in (-cx, cx)]
+        for k, ft in enumerate(edges):
+            out.append(f'<geom name="steak_edge{k}" type="capsule" fromto="{ft}" size="{r}" '
+                       f'mass="0.01" {meat}/>')
+        return "".join(out)
+
+    def _spatula_geoms(self) -> str:
+        """A turner: a thin blade, an offset neck, a handle.
+
+        The neck rises steeply so the handle clears the pan's rim while the blade lies nearly
+        flat on the pan's floor (a real turner's offset); a straight spatula would have to stay
+        steep inside a rimmed pan, and a steep blade pushes the steak instead of sliding under.
+        The blade is 2 mm steel.
+        """
+        steel = f'rgba="0.7 0.7 0.72 1" {_OBJ}'
+        t = self.BLADE_HALF[2]
+        bx, by = self.BLADE_HALF[:2]
+        nz = self.NECK_RISE
+        return (
+            f'<geom name="spatula_blade" type="box" size="{bx} {by} {t}" pos="0 0 {t}" '
+            f'mass="0.04" friction="0.5 0.01 0.001" {steel}/>'
+            f'<geom name="spatula_neck" type="capsule" fromto="{bx} 0 {2 * t + 0.002} '
+            f'{bx + 0.025} 0 {nz}" size="0.006" mass="0.01" {steel}/>'
+            f'<geom name="spatula_handle" type="capsule" fromto="{bx + 0.025} 0 {nz} '
+            f'{bx + 0.025 + self.HANDLE_LEN} 0 {nz + 0.01}" size="0.013" mass="0.05" '
+            f'rgba="0.15 0.1 0.08 1" '
+            f'friction="1.2 0.01 0.001" {_OBJ}/>')
 
     def initial_state(self, rng, init):
         self.check_init(init)

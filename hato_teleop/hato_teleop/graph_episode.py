@@ -43,12 +43,19 @@ def node_commands(task: str, seed: int, real_time: bool = False, clock: str = ""
     return out
 
 
-def run(task: str, seed: int, max_sim_time: float = 22.0, wall_timeout: float = 240.0,
+def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: float | None = None,
         real_time: bool = False, log_dir: str | None = None, clock: str = "",
         init: str = "default", joints: bool = False) -> GraphEpisode:
     """Run one episode; the processes are always stopped before this returns. ``joints`` keeps
-    the arm joint positions the sim published (for comparing runs)."""
+    the arm joint positions the sim published (for comparing runs). ``max_sim_time`` defaults to
+    the task's episode time (hato_teleop.plans.episode_time)."""
     from hato import graph
+    from hato_teleop.plans import episode_time
+
+    if max_sim_time is None:
+        max_sim_time = episode_time(task)
+    if wall_timeout is None:  # a busy machine runs the lockstep graph several times slower
+        wall_timeout = max(240.0, 10.0 * max_sim_time)
     from hato.graph.msgs import get_message
 
     TaskStatus = get_message("hato_msgs/msg/TaskStatus")

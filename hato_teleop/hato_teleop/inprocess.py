@@ -52,11 +52,18 @@ def observe(sim, obs: OperatorObservation) -> OperatorObservation:
     return obs
 
 
-def run_episode(task: str, seed: int, init: str = "default", max_time: float = 20.0, quest_hz: float = 72.0,
+def run_episode(task: str, seed: int, init: str = "default", max_time: float | None = None,
+                quest_hz: float = 72.0,
                 arm_hz: float = 100.0, hand_hz: float = 30.0, hand_max_step: float = 0.1,
                 sim=None, verbose: bool = False) -> EpisodeResult:
+    """One episode; ``max_time`` (simulated seconds) defaults to the task's
+    (hato_teleop.plans.episode_time)."""
     from hato_sim.sim import Sim
 
+    from hato_teleop.plans import episode_time
+
+    if max_time is None:
+        max_time = episode_time(task)
     if sim is None:
         sim = Sim(task, seed, init, camera_height=48, camera_width=64)
     else:
