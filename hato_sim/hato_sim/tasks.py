@@ -361,6 +361,9 @@ class SteakServing(Task):
     tools = ("pan", "spatula")
     PAN_R, PLATE_R = 0.09, 0.10
     STEAK_HALF = (0.045, 0.032, 0.008)
+    # A frying pan's handle rises from the rim (about 14 degrees here): a handle lying flat a
+    # centimetre above the table leaves no room for fingers to close under it.
+    PAN_HANDLE_Z = (0.025, 0.06)
     STEAK_EDGE_R = 0.008  # the rounded edge's radius (the steak's half thickness)
     BLADE_HALF = (0.045, 0.04, 0.001)
     NECK_RISE = 0.05  # the handle's start above the blade's bottom
@@ -375,9 +378,9 @@ class SteakServing(Task):
             f'<geom name="pan_bottom" type="cylinder" size="{self.PAN_R + t} {t / 2}" '
             f'pos="0 0 {t / 2}" mass="0.35" rgba="{steel}" {_OBJ}/>'
             + _ring("pan_rim", 14, self.PAN_R, t, 0.0, 0.03, steel, 'mass="0.01"')
-            + f'<geom name="pan_handle" type="capsule" fromto="{self.PAN_R + 0.01} 0 0.02 '
-              f'{self.PAN_R + 0.15} 0 0.03" size="0.012" mass="0.1" rgba="0.1 0.1 0.1 1" '
-              f'friction="1.2 0.01 0.001" {_OBJ}/>'))
+            + f'<geom name="pan_handle" type="capsule" fromto="{self.PAN_R + 0.01} 0 '
+              f'{self.PAN_HANDLE_Z[0]} {self.PAN_R + 0.15} 0 {self.PAN_HANDLE_Z[1]}" size="0.012" '
+              f'mass="0.1" rgba="0.1 0.1 0.1 1" friction="1.2 0.01 0.001" {_OBJ}/>'))
         steak = _free_body("steak", self._steak_geoms())
         spatula = _free_body("spatula", self._spatula_geoms())
         plate = _free_body("plate", (
@@ -410,7 +413,8 @@ class SteakServing(Task):
         The neck rises steeply so the handle clears the pan's rim while the blade lies nearly
         flat on the pan's floor (a real turner's offset); a straight spatula would have to stay
         steep inside a rimmed pan, and a steep blade pushes the steak instead of sliding under.
-        The blade is 2 mm steel.
+        The blade is 2 mm steel (80 g) and the handle hollow plastic (25 g): the turner lies on
+        its blade with the handle clear of the table, where fingers can close around it.
         """
         steel = f'rgba="0.7 0.7 0.72 1" {_OBJ}'
         t = self.BLADE_HALF[2]
@@ -418,11 +422,11 @@ class SteakServing(Task):
         nz = self.NECK_RISE
         return (
             f'<geom name="spatula_blade" type="box" size="{bx} {by} {t}" pos="0 0 {t}" '
-            f'mass="0.04" friction="0.5 0.01 0.001" {steel}/>'
+            f'mass="0.08" friction="0.5 0.01 0.001" {steel}/>'
             f'<geom name="spatula_neck" type="capsule" fromto="{bx} 0 {2 * t + 0.002} '
-            f'{bx + 0.025} 0 {nz}" size="0.006" mass="0.01" {steel}/>'
+            f'{bx + 0.025} 0 {nz}" size="0.006" mass="0.015" {steel}/>'
             f'<geom name="spatula_handle" type="capsule" fromto="{bx + 0.025} 0 {nz} '
-            f'{bx + 0.025 + self.HANDLE_LEN} 0 {nz + 0.01}" size="0.013" mass="0.05" '
+            f'{bx + 0.025 + self.HANDLE_LEN} 0 {nz + 0.01}" size="0.013" mass="0.025" '
             f'rgba="0.15 0.1 0.08 1" '
             f'friction="1.2 0.01 0.001" {_OBJ}/>')
 

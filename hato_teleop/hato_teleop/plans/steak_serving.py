@@ -25,9 +25,11 @@ def _rot_z(a: float) -> np.ndarray:
 
 
 def _wrap_handle(o: OperatorObservation, tool: str, a, b, along: float,
-                 dz: float) -> np.ndarray:
+                 dz: float, palm_in: float = -0.018) -> np.ndarray:
     """Grasp pose on a tool's handle (the axis from body point ``a`` to ``b``): palm on top,
-    fingers across the handle pointing away from the robot, curled over its far side."""
+    fingers across the handle pointing away from the robot, curled over its far side. The
+    grasp centre stays ``-palm_in`` short of the axis, so the thumb comes down on the near
+    side of the handle, not on top of it."""
     t = o.objects[tool]
     p0, p1 = t[:3, :3] @ a + t[:3, 3], t[:3, :3] @ b + t[:3, 3]
     ax = p1 - p0
@@ -35,7 +37,7 @@ def _wrap_handle(o: OperatorObservation, tool: str, a, b, along: float,
     ax /= np.linalg.norm(ax)
     fd = np.cross(ax, [0.0, 0.0, 1.0])
     fd = fd if fd[1] < 0 else -fd
-    return hand_frame(fd, DOWN, p0 + along * (p1 - p0) + [0.0, 0.0, dz])
+    return hand_frame(fd, DOWN, p0 + along * (p1 - p0) + palm_in * fd + [0.0, 0.0, dz])
 
 
 def spatula_pose(tip: np.ndarray, heading: float, pitch: float) -> np.ndarray:
@@ -71,14 +73,15 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
     thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
-    pre = 0.3
+    pre = 0.1  # fingers barely curled on the way down: a curled finger meets the table first
     above = 0.07 + rng.uniform(-0.01, 0.01)
     pan_along = 0.55 + rng.uniform(-0.05, 0.05)
     spat_along = 0.75 + rng.uniform(-0.05, 0.05)  # towards the end: the hand stays off the rim
     # The spatula's handle axis (body x) between the neck and the end.
     h0 = np.array([S.BLADE_HALF[0] + 0.025, 0.0, S.NECK_RISE])
     h1 = np.array([S.BLADE_HALF[0] + 0.025 + S.HANDLE_LEN, 0.0, S.NECK_RISE + 0.01])
-    pan_h0, pan_h1 = np.array([pan_r + 0.01, 0.0, 0.02]), np.array([pan_r + 0.15, 0.0, 0.03])
+    pan_h0 = np.array([pan_r + 0.01, 0.0, S.PAN_HANDLE_Z[0]])
+    pan_h1 = np.array([pan_r + 0.15, 0.0, S.PAN_HANDLE_Z[1]])
     heading = float(rng.uniform(-0.08, 0.08))  # the scoop runs along +x (away from the right arm)
     u = np.array([math.cos(heading), math.sin(heading), 0.0])
 
