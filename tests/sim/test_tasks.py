@@ -244,6 +244,43 @@ def test_serving_detectors():
     assert not t.pickup_now(snap(pos, held))
 
 
+def test_serving_fails_each_way_a_trial_can_end_short():
+    """Constructed end states that look nearly served but are not."""
+    t = SteakServing()
+    z = TABLE_TOP_Z
+    plate = np.array([-0.05, -0.6, z])
+    pos = {"plate": plate, "steak": plate + [0.02, 0, 0.02], "pan": np.array([0.17, -0.45, z]),
+           "spatula": np.array([-0.12, -0.45, z])}
+    down = [("pan", "table"), ("spatula", "table")]
+    served = [("steak", "plate"), *down]
+    assert t.success_now(snap(pos, served))
+    # the steak on the plate but still touched: by a hand, by the pan's rim
+    for other in ("left_hand", "right_hand", "pan"):
+        assert not t.success_now(snap(pos, [*served, ("steak", other)])), other
+    # on the plate, but its centre beyond the plate's edge (it would tip off)
+    edge = dict(pos, steak=plate + [SteakServing.PLATE_R + 0.01, 0, 0.02])
+    assert not t.success_now(snap(edge, served))
+    # a tool put down but still sliding, or lying on the floor with the steak served
+    for tool in SteakServing.tools:
+        assert not t.success_now(snap(pos, served, vel={tool: (0.2, 0, 0)})), tool
+        on_floor = [c for c in served if tool not in c] + [(tool, "floor")]
+        assert not t.success_now(snap(pos, on_floor)), tool
+        # a tool touching nothing (thrown) is neither held nor put down
+        assert not t.success_now(snap(pos, [c for c in served if tool not in c])), tool
+    # tools put down on the plate or on each other count as put down
+    assert t.success_now(snap(pos, [("steak", "plate"), ("pan", "table"), ("spatula", "plate")]))
+    assert t.success_now(snap(pos, [("steak", "plate"), ("pan", "table"), ("spatula", "pan")]))
+    # the steak never left the pan, the pan was set on the plate: steak touches the pan
+    assert not t.success_now(snap(pos, [("steak", "plate"), ("steak", "pan"), ("pan", "plate"),
+                                        ("spatula", "table")]))
+    # pickup needs both tools in the air at once, each in a hand
+    up = dict(pos, pan=pos["pan"] + [0, 0, 0.05], spatula=pos["spatula"] + [0, 0, 0.05])
+    assert t.pickup_now(snap(up, [("pan", "left_hand"), ("spatula", "right_hand")]))
+    assert not t.pickup_now(snap(dict(pos, spatula=up["spatula"]),
+                                 [("pan", "left_hand"), ("spatula", "right_hand")]))
+    assert not t.pickup_now(snap(up, [("pan", "left_hand")]))
+
+
 def test_monitor_latches_pickup_and_needs_success_to_hold():
     t = SlipperyHandover()
     mon = TaskMonitor(t)
@@ -350,6 +387,28 @@ def test_steak_in_the_pan_is_not_served_and_on_the_plate_it_is():
         sim.monitor.pickup = True  # as if pan and spatula had served it
         sim.step(int((STABLE_S + 0.2) / sim.timestep))
         assert sim.success
+    finally:
+        sim.close()
+
+
+def test_serving_tools_lie_with_their_handles_clear_of_the_table():
+    """The turner rests on its blade and the pan's handle rises from the rim, so fingers can
+    close under both handles; the blade is thin and its neck lifts the handle above the rim."""
+    import mujoco
+
+    sim = Sim("steak_serving", 1, camera_height=60, camera_width=80)
+    try:
+        sim.step(int(1.0 / sim.timestep))
+        s = sim.snapshot()
+        assert s.up_axis("spatula")[2] > 0.99 and s.touching("spatula", "table")
+        m, d = sim.model, sim.data
+        for geom in ("spatula_handle", "pan_handle"):
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, geom)
+            # the middle of the handle, where a hand takes it
+            assert d.geom_xpos[g][2] - m.geom_size[g][0] - TABLE_TOP_Z > 0.025, geom
+        blade = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "spatula_blade")
+        assert 2 * m.geom_size[blade][2] <= 0.002
+        assert SteakServing.NECK_RISE - 0.013 > 0.03  # the handle's underside clears the rim
     finally:
         sim.close()
 

@@ -73,6 +73,7 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
     thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
+    press = 0.003 + rng.uniform(0.0, 0.002)
     pre = 0.1  # fingers barely curled on the way down: a curled finger meets the table first
     above = 0.07 + rng.uniform(-0.01, 0.01)
     pan_along = 0.55 + rng.uniform(-0.05, 0.05)
@@ -188,11 +189,13 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
         Phase("over_pan", 1.5, {R: ArmAction(scoop(land_a, 0.06, rim_pitch), correct=False)}),
         Phase("into_pan", 1.0, {R: ArmAction(scoop(lambda o: state["land"], 0.0, rim_pitch),
                                              correct=False)}, settle=0.1),
-        Phase("push", 1.2, {R: ArmAction(scoop(push_a, 0.002, rim_pitch), correct=False)}),
+        Phase("push", 1.2, {R: ArmAction(scoop(push_a, 0.0, rim_pitch), correct=False)}),
         # Under the steak in two strokes, each aimed from where the blade sits in the hand now
         # (pushing makes the handle slip through the fingers).
-        Phase("slide_under", 1.0, {R: ArmAction(scoop(mid_a, 0.0, level), correct=False)}),
-        Phase("slide_on", 0.8, {R: ArmAction(scoop(lambda o: a_end, -0.001, level),
+        # The blade is pressed onto the pan's floor (aimed a little below it), so its edge
+        # goes under the steak's and not over it.
+        Phase("slide_under", 1.0, {R: ArmAction(scoop(mid_a, -press, level), correct=False)}),
+        Phase("slide_on", 0.8, {R: ArmAction(scoop(lambda o: a_end, -press, level),
                                              correct=False)}, settle=0.2),
         Phase("lift_steak", 1.2, {R: ArmAction(carry(0.09, -0.05, False), correct=False)}),
         Phase("to_plate", 2.0, {R: ArmAction(carry(0.08, -0.05, True), correct=False)},
