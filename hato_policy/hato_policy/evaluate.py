@@ -24,10 +24,11 @@ from typing import Any
 from hato import rig, roles, topics
 
 # Seconds of simulated time a trial may take: about twice the scripted demonstrations (the
-# simulated handover takes 11-15 s to success; the paper's human demonstrations: about 6 s for
-# the handover, 20 s for stacking, 25 s pouring, 40 s serving). `--time-limit` overrides it.
+# simulated handover takes 11-15 s to success, serving 19-23 s; the paper's human demonstrations:
+# about 6 s for the handover, 20 s for stacking, 25 s pouring, 40 s serving). `--time-limit`
+# overrides it.
 TIME_LIMIT_S = {"slippery_handover": 30.0, "block_stacking": 45.0, "wine_pouring": 60.0,
-                "steak_serving": 90.0}
+                "steak_serving": 40.0}
 DEFAULT_SEED_START = 10_000
 READY_TIMEOUT_S = 180.0
 CLOCKS = ("real", "lockstep")

@@ -21,15 +21,18 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 @pytest.mark.parametrize("task,init", [("slippery_handover", "default"),
                                        ("block_stacking", "default"),
-                                       ("block_stacking", "rare")])
+                                       ("block_stacking", "rare"),
+                                       ("steak_serving", "default")])
 def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tmp_path, task,
                                                                  init):
     from hato_teleop.graph_episode import run
+    from hato_teleop.plans import episode_time
 
     # Seed 0 of each task here, on the lockstep clock (the same episode however busy the machine
-    # is); bench/teleop_scripted.py runs 20 seeds per task the same way.
-    ep = run(task, 0, max_sim_time=22.0, wall_timeout=150.0, log_dir=str(tmp_path),
-             clock="lockstep", init=init)
+    # is); bench/teleop_scripted.py runs 20 seeds per task the same way. The episode stops at
+    # success; its time limit is the task's.
+    ep = run(task, 0, max_sim_time=episode_time(task), wall_timeout=7.0 * episode_time(task),
+             log_dir=str(tmp_path), clock="lockstep", init=init)
     logs = {p.name: p.read_text()[-800:] for p in tmp_path.iterdir()}
     assert ep.status_messages > 0, logs
     assert ep.pickup, logs

@@ -18,7 +18,7 @@ def sims():
     from hato_sim.sim import Sim
 
     out = {t: Sim(t, 0, camera_height=48, camera_width=64)
-           for t in ("slippery_handover", "block_stacking")}
+           for t in ("slippery_handover", "block_stacking", "steak_serving")}
     yield out
     for s in out.values():
         s.close()
@@ -52,9 +52,9 @@ def test_operator_stream_is_seeded_and_varies(sims):
     assert trig[0] == 0.0 and trig.max() > 0.5
 
 
-@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking"])
+@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking", "steak_serving"])
 def test_operator_completes_task_through_the_teleop_cores(sims, task):
-    r = run_episode(task, 0, sim=sims[task], max_time=22.0)
+    r = run_episode(task, 0, sim=sims[task])
     assert r.pickup and r.success, r
     assert r.ik_failures == 0
 
