@@ -33,7 +33,8 @@ def main() -> int:
     ap.add_argument("--mode", choices=("both", "inprocess", "graph"), default="both")
     ap.add_argument("--clock", choices=("lockstep", "fast", "real_time"), default="lockstep",
                     help="the sim clock of the graph runs")
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "96")))
+    ap.add_argument("--domain", type=int, default=None,
+                    help="ROS domain of the graph runs (default: one claimed like a collection's)")
     args = ap.parse_args()
     # SIGTERM unwinds like Ctrl-C, so a running episode stops its node processes on the way out.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
@@ -64,6 +65,10 @@ def main() -> int:
             out[f"{spec}_inprocess_success"] = ok
             out[f"{spec}_inprocess_wall_s"] = round(time.monotonic() - t0, 1)
     if args.mode in ("both", "graph"):
+        if args.domain is None:
+            from hato.collect import claim_domain
+
+            args.domain, _lock = claim_domain()  # held until the process exits
         os.environ.update(ROS_DOMAIN_ID=str(args.domain),
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         from hato_teleop.graph_episode import run

@@ -73,7 +73,8 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
     thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
-    press = 0.003 + rng.uniform(0.0, 0.002)
+    press = 0.002 + rng.uniform(0.0, 0.001)
+    n_strokes = 4
     pre = 0.1  # fingers barely curled on the way down: a curled finger meets the table first
     above = 0.07 + rng.uniform(-0.01, 0.01)
     pan_along = 0.55 + rng.uniform(-0.05, 0.05)
@@ -144,10 +145,14 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
 
     def push_a(o: OperatorObservation) -> float:
         """Where the tip stands with the steak against the far wall."""
-        return float(max(state.get("land", 0.03), 2 * pan_r - 2 * steak_extent(o) - 0.005))
+        a = float(max(state.get("land", 0.03), 2 * pan_r - 2 * steak_extent(o) - 0.005))
+        state["push"] = a
+        return a
 
-    def mid_a(o: OperatorObservation) -> float:
-        return 0.5 * (push_a(o) + a_end)
+    def stroke_a(k: int, n: int):
+        def f(o: OperatorObservation) -> float:
+            return state["push"] + (a_end - state["push"]) * k / n
+        return f
 
     def level(a: float) -> float:
         if a <= 0.10:
@@ -190,13 +195,13 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
         Phase("into_pan", 1.0, {R: ArmAction(scoop(lambda o: state["land"], 0.0, rim_pitch),
                                              correct=False)}, settle=0.1),
         Phase("push", 1.2, {R: ArmAction(scoop(push_a, 0.0, rim_pitch), correct=False)}),
-        # Under the steak in two strokes, each aimed from where the blade sits in the hand now
-        # (pushing makes the handle slip through the fingers).
-        # The blade is pressed onto the pan's floor (aimed a little below it), so its edge
-        # goes under the steak's and not over it.
-        Phase("slide_under", 1.0, {R: ArmAction(scoop(mid_a, -press, level), correct=False)}),
-        Phase("slide_on", 0.8, {R: ArmAction(scoop(lambda o: a_end, -press, level),
-                                             correct=False)}, settle=0.2),
+        # Under the steak in short strokes, each aimed from where the turner sits in the hand
+        # now (pushing turns and slides the handle in the fingers), the blade pressed onto the
+        # pan's floor (aimed a little below it) so its edge goes under the steak's, not over.
+        *[Phase(f"slide_under{k}", 0.45, {R: ArmAction(scoop(stroke_a(k, n_strokes), -press,
+                                                             level), correct=False)})
+          for k in range(1, n_strokes + 1)],
+        Phase("settle", 0.1, {}, settle=0.2),
         Phase("lift_steak", 1.2, {R: ArmAction(carry(0.09, -0.05, False), correct=False)}),
         Phase("to_plate", 2.0, {R: ArmAction(carry(0.08, -0.05, True), correct=False)},
               settle=0.3),
