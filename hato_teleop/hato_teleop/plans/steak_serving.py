@@ -73,8 +73,9 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
     thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
-    press = 0.002 + rng.uniform(0.0, 0.001)
+    press = float(rng.uniform(0.0, 0.001))  # how firmly the blade is held onto the floor
     n_strokes = 4
+    push_gap = 0.015 + rng.uniform(0.0, 0.005)  # the steak stops short of the far wall
     pre = 0.1  # fingers barely curled on the way down: a curled finger meets the table first
     above = 0.07 + rng.uniform(-0.01, 0.01)
     pan_along = 0.55 + rng.uniform(-0.05, 0.05)
@@ -145,7 +146,7 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
 
     def push_a(o: OperatorObservation) -> float:
         """Where the tip stands with the steak against the far wall."""
-        a = float(max(state.get("land", 0.03), 2 * pan_r - 2 * steak_extent(o) - 0.005))
+        a = float(max(state.get("land", 0.03), 2 * pan_r - 2 * steak_extent(o) - push_gap))
         state["push"] = a
         return a
 
@@ -196,8 +197,9 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
                                              correct=False)}, settle=0.1),
         Phase("push", 1.2, {R: ArmAction(scoop(push_a, 0.0, rim_pitch), correct=False)}),
         # Under the steak in short strokes, each aimed from where the turner sits in the hand
-        # now (pushing turns and slides the handle in the fingers), the blade pressed onto the
-        # pan's floor (aimed a little below it) so its edge goes under the steak's, not over.
+        # now (pushing turns and slides the handle in the fingers): the blade's edge stays on the
+        # pan's floor, so it goes under the steak's edge, not over it. Aimed well below the floor
+        # the arm would wedge the 2 mm blade into it until the grip gives and the turner snaps.
         *[Phase(f"slide_under{k}", 0.45, {R: ArmAction(scoop(stroke_a(k, n_strokes), -press,
                                                              level), correct=False)})
           for k in range(1, n_strokes + 1)],
