@@ -60,9 +60,10 @@ def spatula_pose(tip: np.ndarray, heading: float, pitch: float) -> np.ndarray:
 def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
     """Both hands take their tools (pan handle left, spatula handle right) and lift them; the pan
     goes back down and the left hand keeps holding it. The spatula goes into the pan steeply in
-    front of the steak, pushes the steak to the far wall, then levels while it advances so the
-    blade slides under the steak; it lifts the steak out, carries it over the plate, tips it off
-    and backs away."""
+    front of the steak (as steep as the near rim needs), pushes the steak to just short of the
+    far wall, then levels while it advances so the blade slides under the steak; it lifts the
+    steak out, carries it over the plate, tips it off and backs away. Targets are aimed from
+    where the spatula sits in the hand when each phase starts."""
     from hato_sim.tasks import SteakServing
 
     S = SteakServing
@@ -145,7 +146,7 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
         return min(1.2, math.atan2(0.034, max(a, 1e-3)))
 
     def push_a(o: OperatorObservation) -> float:
-        """Where the tip stands with the steak against the far wall."""
+        """Where the tip stands with the steak pushed to ``push_gap`` short of the far wall."""
         a = float(max(state.get("land", 0.03), 2 * pan_r - 2 * steak_extent(o) - push_gap))
         state["push"] = a
         return a
@@ -156,6 +157,8 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
         return f
 
     def level(a: float) -> float:
+        """Blade pitch with the tip ``a`` in: clear of the near rim, flat once the neck is over
+        it."""
         if a <= 0.10:
             return rim_pitch(a)
         return max(0.05, rim_pitch(0.10) * (0.12 - a) / 0.02) if a < 0.12 else 0.05
@@ -163,7 +166,6 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     def carry(dz: float, pitch: float, toward_plate: bool) -> Target:
         def f(o: OperatorObservation) -> np.ndarray:
             hold = holding(o)
-            state["hold"] = hold
             spat = o.objects["spatula"]
             if toward_plate:
                 # Put the steak's centre over the plate's centre.
