@@ -119,6 +119,7 @@ def _wait_for_camera_frames(timeout: float) -> None:
 
 @pytest.mark.timeout(480)
 def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
     from playwright.sync_api import sync_playwright
 
     web, grpc = _free_port(), _free_port()
@@ -147,7 +148,10 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
         with sync_playwright() as pw:
             browser = pw.chromium.launch_persistent_context(  # a fresh, empty profile
                 str(tmp_path / "profile"), executable_path=chromium, headless=True,
-                args=CHROMIUM_FLAGS, viewport=VIEWPORT)
+                args=CHROMIUM_FLAGS, viewport=VIEWPORT,
+                # software WebGL draws every pixel on the CPU: at half scale (the same layout)
+                # it has a quarter of them, except for the README's picture
+                device_scale_factor=1.0 if os.environ.get("HATO_VIEW_SCREENSHOT") else 0.5)
             try:
                 page = browser.new_page()
                 page.goto(url, wait_until="load", timeout=60_000)
@@ -156,13 +160,22 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
 
                 def shot() -> bytes:
                     # CDP's capture does not wait for web fonts (Playwright's screenshot can hang
-                    # on a page whose canvas repaints continuously).
+                    # on a page whose canvas repaints continuously). A starved renderer can take
+                    # minutes for one frame: the capture may wait until the deadline, not longer.
                     stages["shots"] = stages.get("shots", 0) + 1
-                    return base64.b64decode(cdp.send("Page.captureScreenshot",
-                                                     {"format": "png"})["data"])
+                    left_ms = max(1000.0, (deadline - time.monotonic()) * 1e3)
+                    try:
+                        data = cdp.send("Page.captureScreenshot", {"format": "png"},
+                                        timeout=left_ms)["data"]
+                    except PlaywrightTimeout:
+                        raise AssertionError(f"no screenshot before the deadline ({stages})"
+                                             ) from None
+                    return base64.b64decode(data)
 
                 t0 = time.monotonic()
-                deadline = t0 + 240.0  # software WebGL on a busy machine is slow
+                # software WebGL on a busy machine is slow (the scene took 100-120 s at a load
+                # average of 15-20 on 2 cores); the pytest timeout leaves room for the cleanup
+                deadline = t0 + 330.0
                 first = shot()
                 while not _scene(_decode(first)):
                     assert time.monotonic() < deadline, \
