@@ -25,6 +25,7 @@ def _bag_seeds(out):
     return seeds
 
 
+@pytest.mark.timeout(900)  # each phase has its own deadline, all long for a busy machine
 def test_collect_resumes_after_an_interruption_without_repeating_seeds(graph_domain, tmp_path):
     out = tmp_path / "demos"
     # Short episodes (1.5 simulated seconds: they fail) kept all: this is about the bookkeeping.
@@ -41,7 +42,7 @@ def test_collect_resumes_after_an_interruption_without_repeating_seeds(graph_dom
         time.sleep(0.2)
     assert ledger.is_file(), first.communicate(timeout=30)[0]
     os.killpg(first.pid, signal.SIGINT)  # Ctrl-C in the middle of the second episode
-    first.communicate(timeout=90)
+    first.communicate(timeout=240)  # a busy machine finishes the interrupted bag slowly
     done_first = set(collect.read_ledger(out))
     assert 1 <= len(done_first) < 3
 

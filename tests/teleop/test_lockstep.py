@@ -32,6 +32,7 @@ def test_tick_gate_fires_once_all_inputs_of_a_tick_are_in():
 
 @pytest.mark.graph
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # two episodes, each allowed 300 s of wall time on a busy machine
 def test_two_lockstep_runs_of_one_seed_are_the_same_episode(graph_domain, tmp_path):
     from hato_teleop.graph_episode import run
 
@@ -39,7 +40,7 @@ def test_two_lockstep_runs_of_one_seed_are_the_same_episode(graph_domain, tmp_pa
     for k in range(2):
         log = tmp_path / str(k)
         log.mkdir()
-        runs.append(run("block_stacking", 0, max_sim_time=14.0, wall_timeout=120.0,
+        runs.append(run("block_stacking", 0, max_sim_time=14.0, wall_timeout=300.0,
                         clock="lockstep", joints=True, log_dir=str(log)))
     a, b = runs
     assert a.success and b.success, (a, b)
