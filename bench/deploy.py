@@ -174,6 +174,8 @@ def jitter(ckpt: Path | None, rate_hz: float, seconds: float, fields: list[str],
 def replay(runner, frames: list[dict], mode: str, latency_steps: int, seed: int = 0) -> np.ndarray:
     """Executed actions of the async loop on recorded observations (offline, no actuator)."""
     ens = TemporalEnsemble(mode, runner.horizon, rig.ACTION_DIM)
+    spec = ob.ObservationSpec.of(runner)  # recorded frames at the checkpoint's image size
+    frames = [ob.fit_observation(f, spec) for f in frames]
     pending: list[tuple[int, int, np.ndarray]] = []  # (arrival step, start step, chunk)
     busy_until = -1
     executed = []
