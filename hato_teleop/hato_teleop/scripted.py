@@ -111,6 +111,15 @@ class OperatorObservation:
 Target = Callable[[OperatorObservation], np.ndarray]
 
 
+def moved(side: str, d) -> Target:
+    """The target: that hand's grasp pose as seen when the phase starts, shifted by ``d`` (m)."""
+    def f(o: OperatorObservation) -> np.ndarray:
+        out = o.grasp_world(side).copy()
+        out[:3, 3] += d
+        return out
+    return f
+
+
 @dataclass
 class ArmAction:
     target: Target | None = None  # grasp-centre pose (world) to move to; None = keep still

@@ -11,6 +11,7 @@ from hato_teleop.scripted import (
     Target,
     axis_x,
     hand_frame,
+    moved,
     position,
 )
 
@@ -59,13 +60,6 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         out = o.grasp_world("right").copy()
         out[:3, 3] = lift_to
         return out
-
-    def moved(side: str, d) -> Target:
-        def f(o: OperatorObservation) -> np.ndarray:
-            out = o.grasp_world(side).copy()
-            out[:3, 3] += d
-            return out
-        return f
 
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))

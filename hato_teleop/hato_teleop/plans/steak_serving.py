@@ -13,6 +13,7 @@ from hato_teleop.scripted import (
     Phase,
     Target,
     hand_frame,
+    moved,
     position,
 )
 
@@ -100,13 +101,6 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     def spat_grasp(dz: float) -> Target:
         def f(o: OperatorObservation) -> np.ndarray:
             return _wrap_handle(o, "spatula", h0, h1, spat_along, dz)
-        return f
-
-    def moved(side: str, d) -> Target:
-        def f(o: OperatorObservation) -> np.ndarray:
-            out = o.grasp_world(side).copy()
-            out[:3, 3] += d
-            return out
         return f
 
     def holding(o: OperatorObservation) -> np.ndarray:
