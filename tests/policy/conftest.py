@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
+from hato import rig
 from hato.data import synthetic
 
 # Two cores shared with other work: one intra-op thread avoids oversubscription stalls.
@@ -38,3 +40,13 @@ def tiny_checkpoint(mapped_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     return train(tiny_config(), mapped_dataset, out, max_steps=10, progress=False,
                  log=lambda s: None)
+
+
+def measured() -> np.ndarray:
+    """The rig at its reset pose in the action's layout (arms rad, hands 0.2 of their range)."""
+    sl = rig.action_slices()
+    a = np.zeros(rig.ACTION_DIM)
+    for s in rig.SIDES:
+        a[sl[f"{s}_arm"]] = rig.arm_reset_rad(s)
+        a[sl[f"{s}_hand"]] = 0.2
+    return a

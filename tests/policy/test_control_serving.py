@@ -13,15 +13,9 @@ from hato_policy.serving import InferenceWorker, LatestSlot
 
 from hato import rig
 
+from .conftest import measured
+
 SL = rig.action_slices()
-
-
-def measured() -> np.ndarray:
-    a = np.zeros(rig.ACTION_DIM)
-    for s in rig.SIDES:
-        a[SL[f"{s}_arm"]] = rig.arm_reset_rad(s)
-        a[SL[f"{s}_hand"]] = 0.2
-    return a
 
 
 def chunk_from(base: np.ndarray, horizon: int = 16, step: float = 0.01) -> np.ndarray:

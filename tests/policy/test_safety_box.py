@@ -12,17 +12,11 @@ from hato_teleop.safety_box import SafetyBox, joint_command_into_box
 from hato import rig
 from hato.robot.ik import ArmIK
 
+from .conftest import measured
+
 SL = rig.action_slices()
 LEFT = SL["left_arm"]
 FLOOR_BELOW = 0.01  # the box's floor lies this far (m) below the tool at the reset pose
-
-
-def measured() -> np.ndarray:
-    a = np.zeros(rig.ACTION_DIM)
-    for s in rig.SIDES:
-        a[SL[f"{s}_arm"]] = rig.arm_reset_rad(s)
-        a[SL[f"{s}_hand"]] = 0.2
-    return a
 
 
 def tool(q: np.ndarray, side: str = "left") -> np.ndarray:
