@@ -42,6 +42,7 @@ from hato_policy.ensemble import MODES, TemporalEnsemble  # noqa: E402
 from hato_policy.serving import cpu_threads  # noqa: E402
 
 from hato import rig, roles, topics  # noqa: E402
+from hato.stop_signals import popen_held  # noqa: E402
 from hato_policy import observation as ob  # noqa: E402
 
 SL = rig.action_slices()
@@ -135,7 +136,7 @@ def jitter(ckpt: Path | None, rate_hz: float, seconds: float, fields: list[str],
                 extra = {"nice": server_nice}
             if spec.name == "policy_node":
                 extra = {"rate_hz": float(rate_hz)}
-            procs.append(subprocess.Popen(spec.command(sys.executable, extra=extra),
+            procs.append(popen_held(spec.program(sys.executable, extra=extra),
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         node = graph.Node(f"bench_deploy_{os.getpid()}")
         got: dict = {}

@@ -41,6 +41,7 @@ from hato_teleop.mapping import pose_error  # noqa: E402
 
 from hato import rig  # noqa: E402
 from hato.robot.model import arm_mjcf_document, arm_model  # noqa: E402
+from hato.stop_signals import popen_held  # noqa: E402
 
 POS_OK, ROT_OK = 1e-3, 0.01
 WARMUP = 50
@@ -124,9 +125,9 @@ def bench_latency(n_samples: int, domain: int) -> tuple[np.ndarray, int] | str:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     side = "left"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "hato_teleop.arm_ik_controller", "--ros-args", "-p",
-         f"side:={side}", "-p", "translation_scale:=1.0", "-p", "input_timeout:=5.0",
+    proc = popen_held(
+        [sys.executable, "-m", "hato.node_program", "hato_teleop.arm_ik_controller",
+         "--ros-args", "-p", f"side:={side}", "-p", "translation_scale:=1.0", "-p", "input_timeout:=5.0",
          "-p", "max_joint_velocity:=3.0"], env=env, cwd=REPO)
     JointState = get_message("sensor_msgs/msg/JointState")
     PoseStamped = get_message("geometry_msgs/msg/PoseStamped")

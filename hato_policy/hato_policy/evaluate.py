@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hato import rig, roles, topics
+from hato.stop_signals import popen_held
 
 # Seconds of simulated time a trial may take: about twice the scripted demonstrations (the
 # simulated handover takes 11-15 s to success, serving 19-23 s; the paper's human demonstrations:
@@ -165,8 +166,8 @@ class DeployGraph:
                 log = open(self.log_dir / f"{spec.name}.log", "w")  # noqa: SIM115
                 self.logs.append(log)
                 extra = self._camera_params() if spec.name == "sim_bridge" else None
-                self.procs.append((spec.name, subprocess.Popen(
-                    spec.command(sys.executable, extra=extra), env=env, stdout=log,
+                self.procs.append((spec.name, popen_held(
+                    spec.program(sys.executable, extra=extra), env=env, stdout=log,
                     stderr=subprocess.STDOUT)))
             self._owns_graph = not graph.ok()
             if self._owns_graph:

@@ -107,6 +107,7 @@ class PolicyNode(Node):
         self.state = "starting"
         self._warned = ""
         self._cmd_prev: np.ndarray | None = None
+        self._sent: np.ndarray | None = None  # the last (interpolated) command sent
         self._cmd: np.ndarray | None = None
         self._t_cmd = 0.0
         self._tick_times: deque[float] = deque(maxlen=int(max(10.0, 30.0 * self.rate_hz)))
@@ -256,7 +257,7 @@ class PolicyNode(Node):
         ep = int(msg.episode)
         if self.episode is not None and ep != self.episode:
             self.core.new_episode()
-            self._cmd_prev = self._cmd = None
+            self._cmd_prev = self._cmd = self._sent = None
             # readings from before the reset must not become the hold position
             self.readings.clear()
             self._images.clear()
@@ -323,7 +324,7 @@ class PolicyNode(Node):
             self.pub_action.publish(out)
             self.send_command(now)
         else:  # no fresh measurement of the rig: stop streaming targets (the drivers hold)
-            self._cmd_prev = self._cmd = None
+            self._cmd_prev = self._cmd = self._sent = None
         if self.mode == "async" and self.spec is not None:
             # After the command: assembling and encoding the images must not delay it. Only one
             # observation in flight (the server would drop it for a newer one anyway), except
@@ -367,7 +368,9 @@ class PolicyNode(Node):
                     pub.publish(m)
             return
         alpha = min(max((now - self._t_cmd) * self.rate_hz, 0.0), 1.0)
-        q = self._cmd_prev + alpha * (self._cmd - self._cmd_prev)
+        q = self.core.guard.between(self._cmd_prev + alpha * (self._cmd - self._cmd_prev),
+                                    self._sent)
+        self._sent = q
         answer = []
         for s in rig.SIDES:
             arm = convert.joint_state(rig.arm_joint_names(s), q[SLICES[f"{s}_arm"]], stamp=stamp)

@@ -139,6 +139,27 @@ class ActionGuard:
         self.previous = out
         return out.copy()
 
+    def between(self, q: np.ndarray, last_sent: np.ndarray | None) -> np.ndarray:
+        """A command interpolated between two checked ones (the policy node's 50 Hz stream
+        between its 10 Hz steps) checked against the boxes again: a joint-space line between two
+        tool positions inside a box can bow out of it. An arm whose interpolated tool leaves its
+        box keeps ``last_sent`` (counted as refused)."""
+        out = np.array(q, dtype=np.float64).reshape(-1)
+        for side, box in self.boxes.items():
+            sl = SLICES[f"{side}_arm"]
+            prev = None if last_sent is None else np.asarray(last_sent, dtype=np.float64)[sl]
+            if joint_command_allowed(out[sl], prev, box, self._ik[side].fk):
+                continue
+            if prev is None:
+                assert self.previous is not None
+                prev = self.previous[sl]  # the last checked step: inside the box
+            self.box_refused += 1
+            tool = np.round(self._ik[side].fk(out[sl])[:3, 3], 3).tolist()
+            self.last_box_event = (f"{side} arm interpolated tool at {tool} m, outside the "
+                                   "safety box: refused, holding the last command sent")
+            out[sl] = prev
+        return out
+
     def _limit_arm(self, q: np.ndarray, previous: np.ndarray, measured: np.ndarray) -> np.ndarray:
         lim = self.limits
         return limit_arm_command(q, previous, measured, lim.max_joint_velocity, self.dt,

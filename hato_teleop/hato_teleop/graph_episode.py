@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hato import roles, topics
+from hato.stop_signals import popen_held
 
 
 @dataclass
@@ -39,7 +40,7 @@ def node_commands(task: str, seed: int, real_time: bool = False, clock: str = ""
                              real_time=real_time, clock=clock, cameras=False)
     out = []
     for spec in roles.build("teleop", opts):  # cameras off: the operator needs no images
-        out.append((spec.name, spec.command(sys.executable)))
+        out.append((spec.name, spec.program(sys.executable)))
     return out
 
 
@@ -78,7 +79,7 @@ def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: f
             if log_dir:
                 out = open(os.path.join(log_dir, f"{name}.log"), "w")  # noqa: SIM115
                 logs.append(out)
-            procs.append(subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT))
+            procs.append(popen_held(cmd, env=env, stdout=out, stderr=subprocess.STDOUT))
         if started_here:
             graph.init(args=[])
         node = graph.Node(f"teleop_episode_watch_{os.getpid()}")

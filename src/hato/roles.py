@@ -38,6 +38,13 @@ class NodeSpec:
             cmd += ["-p", f"{key}:={_yaml_value(value)}"]
         return cmd
 
+    def program(self, python: str, params_file: str | None = None,
+                extra: dict[str, Any] | None = None) -> list[str]:
+        """:meth:`command` run through :mod:`hato.node_program`, which stops cleanly on SIGTERM
+        from its first instant: what a launcher starts (with :func:`hato.stop_signals.popen_held`)."""
+        cmd = self.command(python, params_file, extra)
+        return [cmd[0], "-m", "hato.node_program", *cmd[2:]]
+
 
 def _yaml_value(value: Any) -> str:
     if isinstance(value, bool):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import subprocess
 import threading
 from collections.abc import Callable, Iterator
 
@@ -46,6 +47,13 @@ def stop_signals_held() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def popen_held(cmd: list[str], **kwargs: object) -> subprocess.Popen:
+    """Start a node program (:meth:`hato.roles.NodeSpec.program`) with the stop signals held, so a
+    stop that arrives while it starts waits for its handlers instead of killing it."""
+    with stop_signals_held():
+        return subprocess.Popen(cmd, **kwargs)
 
 
 def node_took_over() -> bool:

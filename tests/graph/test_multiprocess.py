@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from hato import graph
+from hato import graph, roles
 from hato.graph.msgs import get_message
 
 RELAY = str(Path(__file__).with_name("relay_node.py"))
@@ -306,3 +306,27 @@ def test_up_waits_for_each_node_for_its_own_grace_time(graph_domain, tmp_path):
     # cleanly; the hasty one was killed once its 1 s grace was over
     assert "'patient': 0" in text and "'hasty': -9" in text, text
     assert "hasty did not stop within 1 s" in text
+
+
+def test_a_launched_node_program_stops_cleanly_at_once(graph_domain):
+    """What every launcher (hato up, hato eval, the graph episodes, the benchmarks) starts:
+    ``popen_held(spec.program(...))``; a SIGTERM right after the start exits 0, never -15."""
+    from hato.stop_signals import popen_held
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
+           + os.environ.get("PYTHONPATH", "")}
+    spec = roles.NodeSpec("n", "tests.graph.slow_close_node", {"close_s": 0.0})
+    codes = []
+    for _ in range(3):
+        p = popen_held(spec.program(sys.executable), env=env, stderr=subprocess.PIPE, text=True)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=120)
+        codes.append((p.returncode, err[-500:]))
+    assert [c for c, _ in codes] == [0, 0, 0], codes
+
+
+def test_the_graph_episode_starts_its_nodes_as_node_programs():
+    from hato_teleop.graph_episode import node_commands
+
+    cmds = node_commands("slippery_handover", 0)
+    assert cmds and all(cmd[1:3] == ["-m", "hato.node_program"] for _, cmd in cmds), cmds

@@ -129,3 +129,28 @@ def test_clipping_a_joint_target_uses_the_one_ik_and_fails_cleanly():
 def test_boxes_name_a_real_side():
     with pytest.raises(ValueError, match="side"):
         ActionGuard(Limits(), 0.1, {"middle": floor_box("clip")})
+
+
+def test_an_interpolated_command_that_bows_out_of_the_box_is_held():
+    """Between two checked steps the node streams joint-space interpolations; the tool's path
+    between two positions inside the box can leave it (here the shoulder pan swings the tool on
+    an arc that bulges past the box's face), so every interpolated command is checked too."""
+    m = measured()
+    a, b = m.copy(), m.copy()
+    a[LEFT.start] -= 0.3
+    b[LEFT.start] += 0.3
+    pa, pb = tool(a[LEFT]), tool(b[LEFT])
+    box = SafetyBox(np.minimum(pa, pb) - 0.001, np.maximum(pa, pb) + 0.001, "refuse")
+    half = 0.5 * (a + b)
+    assert not box.contains(tool(half[LEFT]))  # the arc's middle lies outside
+    guard = ActionGuard(Limits(), 0.1, {"left": box})
+    guard.hold(a)
+    near = a + 0.05 * (b - a)
+    np.testing.assert_array_equal(guard.between(near, a), near)  # inside: unchanged
+    assert guard.box_refused == 0
+    out = guard.between(half, near)
+    np.testing.assert_array_equal(out[LEFT], near[LEFT])  # the last command sent is held
+    np.testing.assert_array_equal(out[SL["right_arm"]], half[SL["right_arm"]])
+    assert guard.box_refused == 1 and "interpolated" in guard.last_box_event
+    no_box = ActionGuard(Limits(), 0.1)
+    np.testing.assert_array_equal(no_box.between(half, None), half)

@@ -19,7 +19,7 @@ import sys
 import time
 
 from hato import roles
-from hato.stop_signals import Terminated, install_stop_handlers, stop_signals_held
+from hato.stop_signals import Terminated, install_stop_handlers, popen_held
 
 GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
 
@@ -51,10 +51,8 @@ class Supervisor:
         self.stopping = False
 
     def _start(self, spec: roles.NodeSpec) -> None:
-        cmd = spec.command(sys.executable, self.args.params_file) + _extra_ros_args(self.args)
-        cmd[1:2] = ["-m", "hato.node_program"]  # python -m hato.node_program MODULE ...
-        with stop_signals_held():  # a stop sent while the node starts up waits for its handlers
-            self.procs[spec.name] = subprocess.Popen(cmd, env=os.environ.copy())
+        cmd = spec.program(sys.executable, self.args.params_file) + _extra_ros_args(self.args)
+        self.procs[spec.name] = popen_held(cmd, env=os.environ.copy())
 
     def start(self) -> None:
         for spec in self.specs:
