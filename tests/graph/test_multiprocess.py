@@ -43,6 +43,36 @@ def _hato(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout, env=os.environ.copy())
 
 
+def _child_env() -> dict[str, str]:
+    """The environment of a child that imports the ``tests`` package: the repo root put first on
+    the path, the rest of it kept (so a checkout's own packages stay the ones imported)."""
+    root = str(Path(__file__).resolve().parents[2])
+    rest = os.environ.get("PYTHONPATH", "")
+    return {**os.environ, "PYTHONPATH": root + (os.pathsep + rest if rest else "")}
+
+
+_TEST_ARGS = ("a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
+              "                       restart=False, max_restarts=0)\n")
+
+
+def _supervisor_stopped_by_sigterm(tmp_path: Path, specs: str, children: str) -> Path:
+    """A script that runs ``hato up``'s Supervisor over ``specs`` (source assigning ``specs``)
+    until SIGTERM, then stops it and prints ``children`` (an expression over ``sup``)."""
+    script = tmp_path / "sup.py"
+    script.write_text(
+        "import argparse, signal, sys\n"
+        "from hato import roles\nfrom hato.cli import up\n" + specs + _TEST_ARGS +
+        "sup = up.Supervisor(specs, a)\n"
+        "def term(*_):\n    raise KeyboardInterrupt\n"
+        "signal.signal(signal.SIGTERM, term)\n"
+        "try:\n    sup.start(); sys.exit(sup.watch())\n"
+        "except KeyboardInterrupt:\n"
+        "    code = sup.stop(0)\n"
+        f"    print('children', {children}, flush=True)\n"
+        "    sys.exit(code)\n")
+    return script
+
+
 def test_two_processes_exchange_messages_and_take_parameters(graph_domain, tmp_path):
     f = tmp_path / "p.yaml"
     f.write_text("relay:\n  ros__parameters:\n    rate: 50.0\n    label: from_file\n")
@@ -131,10 +161,9 @@ def test_up_supervisor_reports_a_dying_node_and_stops_the_rest(graph_domain, tmp
         "from hato import roles\nfrom hato.cli import up\n"
         f"specs = {[(s.name, s.module, s.params) for s in specs]!r}\n"
         "specs = [roles.NodeSpec(*s) for s in specs]\n"
-        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
-        "                       restart=False, max_restarts=0)\n"
+        + _TEST_ARGS +
         "sup = up.Supervisor(specs, a)\nsup.start()\nsys.exit(sup.watch())\n")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env = _child_env()
     t0 = time.monotonic()
     res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                          timeout=60, env=env)
@@ -146,23 +175,12 @@ def test_up_supervisor_reports_a_dying_node_and_stops_the_rest(graph_domain, tmp
 
 
 def test_up_stops_every_child_on_sigterm(graph_domain, tmp_path):
-    script = tmp_path / "sup.py"
-    script.write_text(
-        "import argparse, signal, sys\n"
-        "from hato import roles\nfrom hato.cli import up\n"
+    script = _supervisor_stopped_by_sigterm(
+        tmp_path,
         "specs = [roles.NodeSpec('r1', 'tests.graph.slow_close_node', {'close_s': 0.0}),\n"
-        "         roles.NodeSpec('r2', 'tests.graph.slow_close_node', {'close_s': 0.0})]\n"
-        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
-        "                       restart=False, max_restarts=0)\n"
-        "sup = up.Supervisor(specs, a)\n"
-        "def term(*_):\n    raise KeyboardInterrupt\n"
-        "signal.signal(signal.SIGTERM, term)\n"
-        "try:\n    sup.start(); sys.exit(sup.watch())\n"
-        "except KeyboardInterrupt:\n"
-        "    code = sup.stop(0)\n"
-        "    print('children', [p.poll() for p in sup.procs.values()], flush=True)\n"
-        "    sys.exit(code)\n")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+        "         roles.NodeSpec('r2', 'tests.graph.slow_close_node', {'close_s': 0.0})]\n",
+        "[p.poll() for p in sup.procs.values()]")
+    env = _child_env()
     p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=env)
     lines: list[str] = []
     both_up = threading.Event()
@@ -191,8 +209,7 @@ def test_a_sigterm_inside_exec_code_still_exits_cleanly(graph_domain):
     """A SIGTERM that interrupts code run by exec() (dataclasses, lazy imports): CPython 3.11
     ends a process with SIGINT (-2, no traceback) after a plain KeyboardInterrupt left such code,
     even a caught one; the node's stop exception is a subclass, so it exits 0."""
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
-           + os.environ.get("PYTHONPATH", "")}
+    env = _child_env()
     for _ in range(2):
         r = subprocess.run([sys.executable, "-m", "tests.graph.slow_close_node", "--ros-args",
                             "-p", "sigterm_in_exec:=true", "-p", "close_s:=0.0"],
@@ -208,8 +225,7 @@ def test_up_stops_nodes_cleanly_at_any_moment_of_their_start(graph_domain, tmp_p
     script.write_text(
         "import argparse, sys\n"
         "from hato import roles\nfrom hato.cli import up\n"
-        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
-        "                       restart=False, max_restarts=0)\n"
+        + _TEST_ARGS +
         "codes = []\n"
         "for round in range(3):\n"
         "    specs = [roles.NodeSpec(f'n{i}', 'tests.graph.slow_close_node', {'close_s': 0.0})\n"
@@ -219,8 +235,7 @@ def test_up_stops_nodes_cleanly_at_any_moment_of_their_start(graph_domain, tmp_p
         "    sup.stop(0)\n"
         "    codes += [p.poll() for p in sup.procs.values()]\n"
         "print('codes', codes, flush=True)\n")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
-           + os.environ.get("PYTHONPATH", "")}
+    env = _child_env()
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
                        timeout=240)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -245,8 +260,7 @@ def _lines_until(p, want, timeout=60.0):
 
 
 def test_a_node_finishing_its_cleanup_ignores_a_second_sigterm(graph_domain):
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
-           + os.environ.get("PYTHONPATH", "")}
+    env = _child_env()
     p = subprocess.Popen([sys.executable, "-m", "tests.graph.slow_close_node", "--ros-args",
                           "-p", "close_s:=1.0"], stdout=subprocess.PIPE, text=True, env=env)
     try:
@@ -268,26 +282,14 @@ def test_a_node_finishing_its_cleanup_ignores_a_second_sigterm(graph_domain):
 
 
 def test_up_waits_for_each_node_for_its_own_grace_time(graph_domain, tmp_path):
-    script = tmp_path / "sup.py"
-    script.write_text(
-        "import argparse, signal, sys\n"
-        "from hato import roles\nfrom hato.cli import up\n"
+    script = _supervisor_stopped_by_sigterm(
+        tmp_path,
         "specs = [roles.NodeSpec('patient', 'tests.graph.slow_close_node', {'close_s': 2.0},\n"
         "                        stop_grace_s=120.0),\n"
         "         roles.NodeSpec('hasty', 'tests.graph.slow_close_node', {'close_s': 60.0},\n"
-        "                        stop_grace_s=1.0)]\n"
-        "a = argparse.Namespace(role='test', params_file=None, param=None, duration=None,\n"
-        "                       restart=False, max_restarts=0)\n"
-        "sup = up.Supervisor(specs, a)\n"
-        "def term(*_):\n    raise KeyboardInterrupt\n"
-        "signal.signal(signal.SIGTERM, term)\n"
-        "try:\n    sup.start(); sys.exit(sup.watch())\n"
-        "except KeyboardInterrupt:\n"
-        "    code = sup.stop(0)\n"
-        "    print('children', {n: p.poll() for n, p in sup.procs.items()}, flush=True)\n"
-        "    sys.exit(code)\n")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
-           + os.environ.get("PYTHONPATH", "")}
+        "                        stop_grace_s=1.0)]\n",
+        "{n: p.poll() for n, p in sup.procs.items()}")
+    env = _child_env()
     p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True, env=env)
     try:
@@ -313,8 +315,7 @@ def test_a_launched_node_program_stops_cleanly_at_once(graph_domain):
     ``popen_held(spec.program(...))``; a SIGTERM right after the start exits 0, never -15."""
     from hato.stop_signals import popen_held
 
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]) + os.pathsep
-           + os.environ.get("PYTHONPATH", "")}
+    env = _child_env()
     spec = roles.NodeSpec("n", "tests.graph.slow_close_node", {"close_s": 0.0})
     codes = []
     for _ in range(3):
