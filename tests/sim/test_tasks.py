@@ -257,13 +257,18 @@ def test_pouring_fails_in_each_remaining_way():
     assert mon.success
 
 
-def test_serving_detectors():
-    t = SteakServing()
+def _served_scene() -> tuple[np.ndarray, dict[str, np.ndarray], list[tuple[str, str]]]:
+    """The plate, the objects' positions with the steak on the plate, and the tools put down."""
     z = TABLE_TOP_Z
     plate = np.array([-0.05, -0.6, z])
     pos = {"plate": plate, "steak": plate + [0.02, 0, 0.02], "pan": np.array([0.17, -0.45, z]),
            "spatula": np.array([-0.12, -0.45, z])}
-    down = [("pan", "table"), ("spatula", "table")]
+    return plate, pos, [("pan", "table"), ("spatula", "table")]
+
+
+def test_serving_detectors():
+    t = SteakServing()
+    plate, pos, down = _served_scene()
     held = [("pan", "left_hand"), ("spatula", "right_hand")]
     assert t.success_now(snap(pos, [("steak", "plate"), *down]))
     assert t.success_now(snap(pos, [("steak", "plate"), *held]))  # tools still in the hands
@@ -293,11 +298,7 @@ def test_serving_detectors():
 def test_serving_fails_each_way_a_trial_can_end_short():
     """Constructed end states that look nearly served but are not."""
     t = SteakServing()
-    z = TABLE_TOP_Z
-    plate = np.array([-0.05, -0.6, z])
-    pos = {"plate": plate, "steak": plate + [0.02, 0, 0.02], "pan": np.array([0.17, -0.45, z]),
-           "spatula": np.array([-0.12, -0.45, z])}
-    down = [("pan", "table"), ("spatula", "table")]
+    plate, pos, down = _served_scene()
     served = [("steak", "plate"), *down]
     assert t.success_now(snap(pos, served))
     # the steak on the plate but still touched: by a hand, by the pan's rim
