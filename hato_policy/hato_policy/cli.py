@@ -54,7 +54,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    "training episodes")
     p.add_argument("--device", default="auto", help="auto (cuda if present), cpu, cuda, cuda:1")
     p.add_argument("--threads", type=int, help="CPU threads per process (default: the cores "
-                   "not already busy, from the load average)")
+                   "not already busy, measured over half a second)")
     p.add_argument("--nproc", type=int, default=1, help="DDP processes on this machine "
                    "(launched through torchrun)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -66,8 +66,41 @@ def init_distributed(device: torch.device) -> Dist:
     return Dist(torch_dist.get_rank(), torch_dist.get_world_size(), local)
 
 
-def cpu_threads(requested: int | None = None) -> int:
-    """Intra-op threads for CPU training: ``requested``, else the cores not already busy.
+def _cpu_times() -> tuple[float, float] | None:
+    """(busy, total) CPU time of the whole machine so far, from Linux's /proc/stat."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [float(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    if len(fields) < 5:
+        return None
+    idle = fields[3] + fields[4]  # idle + iowait
+    total = sum(fields[:8])  # guest time is already counted in user
+    return total - idle, total
+
+
+def busy_cores(sample_s: float = 0.5, times: Callable[[], tuple[float, float] | None] = _cpu_times
+               ) -> float:
+    """How many cores other work keeps busy now: measured over ``sample_s`` from /proc/stat,
+    else the 1-minute load average. The load average lags: right after a collection or a test
+    run it still counts their processes, and a training then starts with too few threads."""
+    first = times()
+    if first is not None:
+        time.sleep(sample_s)
+        second = times()
+        if second is not None and second[1] > first[1]:
+            share = (second[0] - first[0]) / (second[1] - first[1])
+            return share * (os.cpu_count() or 1)
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return 0.0
+
+
+def cpu_threads(requested: int | None = None, busy: float | None = None) -> int:
+    """Intra-op threads for CPU training: ``requested``, else the cores not already busy
+    (``busy``: :func:`busy_cores` when not given).
 
     On a shared machine, more threads than free cores make every step wait for descheduled
     threads (measured here under load: 1.2 s per cpu-small step on one thread, 14-60 s on two).
@@ -75,10 +108,7 @@ def cpu_threads(requested: int | None = None) -> int:
     if requested:
         return int(requested)
     cores = os.cpu_count() or 1
-    try:
-        busy = os.getloadavg()[0]
-    except OSError:
-        busy = 0.0
+    busy = busy_cores() if busy is None else busy
     return max(1, min(torch.get_num_threads(), int(cores - busy + 0.5)))
 
 

@@ -29,3 +29,21 @@ def test_training_beats_the_mean_on_held_out_episodes(mapped_dataset, tmp_path):
     assert abs(result["action_mse"] - final) < 0.2 * final + 1e-4
     assert abs(result["baseline_mean_mse"] - baseline) < 1e-6
     assert (tmp_path / "run" / "curves.png").stat().st_size > 1000
+
+
+def test_training_threads_are_the_cores_left_free_measured_now(monkeypatch):
+    import os
+
+    from hato_policy import train as train_mod
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    samples = iter([(100.0, 1000.0), (150.0, 1100.0)])  # half the CPU time busy meanwhile
+    assert train_mod.busy_cores(0.0, lambda: next(samples)) == 1.0
+    # the 1-minute load average only when /proc/stat cannot be read
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 0.0, 0.0))
+    assert train_mod.busy_cores(0.0, lambda: None) == 1.7
+    assert train_mod.cpu_threads(busy=1.0) == 1
+    assert train_mod.cpu_threads(busy=1.7) == 1  # a busy machine: never fewer than one
+    assert train_mod.cpu_threads(3) == 3  # asked for: as asked
+    monkeypatch.setattr(train_mod.torch, "get_num_threads", lambda: 8)
+    assert train_mod.cpu_threads(busy=0.1) == 2  # an idle 2-core machine: both cores
