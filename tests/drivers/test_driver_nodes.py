@@ -45,7 +45,7 @@ class Probe(Node):
         return self.pubs[name]
 
 
-def spin_until(ex, predicate, timeout=5.0, step=None):
+def spin_until(ex, predicate, timeout=30.0, step=None):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if step is not None:
@@ -105,8 +105,7 @@ def test_ur5e_driver_publishes_state_follows_commands_and_holds_on_silence(graph
         # a NaN command is refused and does not reach servoJ
         bad = convert.joint_state(rig.arm_joint_names("right"), [math.nan] * 6)
         pub.publish(bad)
-        spin_until(ex, lambda: node.servo.stats.rejected >= 1, timeout=2.0)
-        assert node.servo.stats.rejected >= 1
+        assert spin_until(ex, lambda: node.servo.stats.rejected >= 1)
         # silence: the watchdog stops the arm (its timing is tested on a simulated clock)
         assert spin_until(ex, lambda: ctrl.stop_calls >= 1, timeout=10.0)
         assert node.servo.state.value == "holding"
@@ -163,7 +162,9 @@ def test_ur5e_driver_publishes_a_fault_refuses_commands_until_cleared(graph_cont
         assert spin_until(ex, lambda: node.servo.state.value == "servoing", step=send,
                           timeout=10)
         assert spin_until(ex, lambda: latest_level() == OK, step=send)
-        assert len(ctrl.servo_calls) > n_sent
+        # commands reach the robot again once the restarted servo loop has run (a loaded
+        # machine may schedule it only after the OK status went out)
+        assert spin_until(ex, lambda: len(ctrl.servo_calls) > n_sent, step=send, timeout=10)
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -250,7 +251,8 @@ def test_hand_driver_over_pty_publishes_state_and_touch_and_sends_targets(graph_
         late_before = stats.dropped["timeout"]
         hand.queue_faults(*["checksum", "short"] * 5)
         assert spin_until(ex, lambda: stats.good >= good_before + 5)
-        spin_until(ex, lambda: False, timeout=0.2)
+        # the good replies after the faults are published (so the checks below see some)
+        assert spin_until(ex, lambda: len(probe.got[st]) > n_before)
         # each corrupted reply is dropped as what it is, or as late when the loaded machine
         # delayed it past reply_timeout (then its fault is never seen); none counts twice
         checksum, short = stats.dropped["checksum"], stats.dropped["short"]
