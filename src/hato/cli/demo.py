@@ -44,9 +44,12 @@ class DemoPlan:
     aggregate: str = "mean"
 
 
+# 60 demonstrations at 64x80 take about 8 minutes to collect on an idle 2-core laptop, and 12
+# minutes of training about 2900 cpu-small steps on its two cores: with the evaluation (about 4
+# minutes) the demo fits 30 minutes.
 QUICK = {
-    "slippery_handover": DemoPlan("cpu-small", 40, 10.0, 10, (64, 80)),
-    "block_stacking": DemoPlan("cpu-small", 40, 10.0, 10, (64, 80)),
+    "slippery_handover": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)),
+    "block_stacking": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)),
 }
 FULL_EPISODES = {"slippery_handover": 100, "block_stacking": 100, "wine_pouring": 300,
                  "steak_serving": 300}
@@ -57,7 +60,7 @@ def plan_for(task: str, full: bool, episodes: int | None, train_minutes: float |
     if full:
         base = DemoPlan("paper", FULL_EPISODES.get(task, 100), None, 10, (240, 320))
     else:
-        base = QUICK.get(task, DemoPlan("cpu-small", 40, 10.0, 10, (64, 80)))
+        base = QUICK.get(task, DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)))
     return DemoPlan(base.preset, episodes or base.episodes,
                     train_minutes if train_minutes is not None else base.train_minutes,
                     trials or base.trials, base.image_size, base.aggregate)
@@ -255,10 +258,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim task (default slippery_handover; block_stacking works too)")
     p.add_argument("--full", action="store_true",
                    help="the paper preset and demonstration counts (for a GPU machine)")
-    p.add_argument("--episodes", type=int, help="demonstration seeds (default 40; --full: the "
+    p.add_argument("--episodes", type=int, help="demonstration seeds (default 60; --full: the "
                                                 "paper's count)")
     p.add_argument("--train-minutes", type=float,
-                   help="training time budget in minutes (default 10; --full: none)")
+                   help="training time budget in minutes (default 12; --full: none)")
     p.add_argument("--trials", type=int, help="evaluation trials (default 10)")
     p.add_argument("--out", help="output folder (default data/demo/<task>)")
     p.add_argument("--keep", action="store_true",
