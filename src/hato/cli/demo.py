@@ -42,6 +42,12 @@ class DemoPlan:
     trials: int
     image_size: tuple[int, int]  # the dataset's stored image size (the preset's network input)
     aggregate: str = "mean"
+    record_size: tuple[int, int] | None = None  # camera size while recording (None: image_size)
+
+    @property
+    def cameras(self) -> tuple[int, int]:
+        """The size the sim cameras record at (and the evaluation renders at)."""
+        return self.record_size or self.image_size
 
 
 # 60 demonstrations at 64x80 take about 8 minutes to collect on an idle 2-core laptop, and 12
@@ -56,14 +62,17 @@ FULL_EPISODES = {"slippery_handover": 100, "block_stacking": 100, "wine_pouring"
 
 
 def plan_for(task: str, full: bool, episodes: int | None, train_minutes: float | None,
-             trials: int | None) -> DemoPlan:
+             trials: int | None, record_size: tuple[int, int] | None = None) -> DemoPlan:
     if full:
         base = DemoPlan("paper", FULL_EPISODES.get(task, 100), None, 10, (240, 320))
     else:
         base = QUICK.get(task, DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)))
+    if record_size is not None and (len(record_size) != 2 or min(record_size) <= 0):
+        raise ValueError(f"record size must be two positive numbers H W, got {record_size}")
     return DemoPlan(base.preset, episodes or base.episodes,
                     train_minutes if train_minutes is not None else base.train_minutes,
-                    trials or base.trials, base.image_size, base.aggregate)
+                    trials or base.trials, base.image_size, base.aggregate,
+                    tuple(record_size) if record_size else base.record_size)
 
 
 class StageFailed(RuntimeError):
@@ -167,7 +176,8 @@ def _first_trial_bag(folder: Path) -> Path | None:
 
 def demo(args: argparse.Namespace) -> int:
     task = args.task
-    plan = plan_for(task, args.full, args.episodes, args.train_minutes, args.trials)
+    plan = plan_for(task, args.full, args.episodes, args.train_minutes, args.trials,
+                    args.record_size)
     out = Path(args.out or f"data/demo/{task}").resolve()
     if not args.keep:
         shutil.rmtree(out, ignore_errors=True)
@@ -185,14 +195,16 @@ def demo(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, task: str, plan: DemoPlan, out: Path, st: Stages) -> int:
     h, w = plan.image_size
+    ch, cw = plan.cameras
     t = st.begin("collect", f"{plan.episodes} scripted {task} episodes through the record role, "
-                            f"cameras at the network's {h}x{w}")
-    # Recorded at the size the network takes: the policy then sees in training exactly the
-    # pixels the evaluation renders (the sim renders at the size the data was recorded at),
-    # and each frame has a fifteenth of the pixels of a 240x320 one.
+                            f"cameras at {ch}x{cw}" + (" (the network's size)" if (ch, cw) == (h, w)
+                                                        else f" (the network takes {h}x{w})"))
+    # By default recorded at the size the network takes: each frame has a fifteenth of the
+    # pixels of a 240x320 one. The evaluation renders at the recorded size, and the dataset
+    # builder and the policy node resize the same way, so training and trials see alike pixels.
     collected = last_json(st.run("collect", [
         "collect", "--task", task, "--episodes", str(plan.episodes), "--out", str(out / "collect"),
-        "--keep", "success", "--camera-height", str(h), "--camera-width", str(w)]), "collect")
+        "--keep", "success", "--camera-height", str(ch), "--camera-width", str(cw)]), "collect")
     st.end("collect", t, f"{collected['successes']}/{collected['episodes']} successful, "
                          f"{collected['seconds']:.0f} s")
     if collected["successes"] == 0:
@@ -263,6 +275,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-minutes", type=float,
                    help="training time budget in minutes (default 12; --full: none)")
     p.add_argument("--trials", type=int, help="evaluation trials (default 10)")
+    p.add_argument("--record-size", type=int, nargs=2, metavar=("H", "W"),
+                   help="camera size while recording (default: the network's, 64x80 for "
+                        "cpu-small; 120 160 keeps a 240x320 camera's field of view)")
     p.add_argument("--out", help="output folder (default data/demo/<task>)")
     p.add_argument("--keep", action="store_true",
                    help="keep an earlier run's output (collection resumes from its ledger)")
