@@ -253,11 +253,12 @@ def test_hand_driver_over_pty_publishes_state_and_touch_and_sends_targets(graph_
         assert spin_until(ex, lambda: stats.good >= good_before + 5)
         # the good replies after the faults are published (so the checks below see some)
         assert spin_until(ex, lambda: len(probe.got[st]) > n_before)
-        # each corrupted reply is dropped as what it is, or as late when the loaded machine
-        # delayed it past reply_timeout (then its fault is never seen); none counts twice
+        # each corrupted reply is dropped: as what it is, as late when the loaded machine
+        # delayed it past reply_timeout, or, when a late short reply and the next one arrive
+        # together, as the checksum error their joined bytes make; none counts twice
         checksum, short = stats.dropped["checksum"], stats.dropped["short"]
         late = stats.dropped["timeout"] - late_before
-        assert 1 <= checksum <= 5 and 1 <= short <= 5, dict(stats.dropped)
+        assert 1 <= checksum + short <= 10, dict(stats.dropped)  # kinds: the client tests
         assert checksum + short + late >= 10, dict(stats.dropped)
         published = len(probe.got[st]) - n_before
         assert published <= node.client.stats.good - good_before

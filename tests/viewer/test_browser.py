@@ -117,7 +117,7 @@ def _wait_for_camera_frames(timeout: float) -> None:
         graph.shutdown()
 
 
-@pytest.mark.timeout(480)
+@pytest.mark.timeout(900)
 def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
     from playwright.sync_api import sync_playwright
@@ -127,7 +127,7 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
            str(web), "--view-grpc-port", str(grpc), "-p", "viewer:image_rate_hz:=1.0",
            "-p", "viewer:state_rate_hz:=1.0", "-p", "sim_bridge:camera_hz:=1.0",
            "-p", "sim_bridge:camera_height:=240", "-p", "sim_bridge:camera_width:=320",
-           "--duration", "480"]
+           "--duration", "900"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     lines: list[str] = []
@@ -174,8 +174,9 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
 
                 t0 = time.monotonic()
                 # software WebGL on a busy machine is slow (the scene took 100-120 s at a load
-                # average of 15-20 on 2 cores); the pytest timeout leaves room for the cleanup
-                deadline = t0 + 330.0
+                # average of 15-20 on 2 cores, and had not come after 330 s at 25-33); the
+                # pytest timeout leaves room for the cleanup
+                deadline = t0 + 660.0
                 first = shot()
                 while not _scene(_decode(first)):
                     assert time.monotonic() < deadline, \
