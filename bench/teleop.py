@@ -39,7 +39,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from hato_teleop.ik import ArmIK  # noqa: E402
 from hato_teleop.mapping import pose_error  # noqa: E402
 
-from hato import rig  # noqa: E402
+from hato import rig, roles  # noqa: E402
 from hato.robot.model import arm_mjcf_document, arm_model  # noqa: E402
 from hato.stop_signals import popen_held  # noqa: E402
 
@@ -125,10 +125,10 @@ def bench_latency(n_samples: int, domain: int) -> tuple[np.ndarray, int] | str:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     side = "left"
-    proc = popen_held(
-        [sys.executable, "-m", "hato.node_program", "hato_teleop.arm_ik_controller",
-         "--ros-args", "-p", f"side:={side}", "-p", "translation_scale:=1.0", "-p", "input_timeout:=5.0",
-         "-p", "max_joint_velocity:=3.0"], env=env, cwd=REPO)
+    spec = roles.NodeSpec("arm_ik_controller", "hato_teleop.arm_ik_controller",
+                          {"side": side, "translation_scale": 1.0, "input_timeout": 5.0,
+                           "max_joint_velocity": 3.0})
+    proc = popen_held(spec.program(sys.executable), env=env, cwd=REPO)
     JointState = get_message("sensor_msgs/msg/JointState")
     PoseStamped = get_message("geometry_msgs/msg/PoseStamped")
     ControllerInput = get_message("hato_msgs/msg/ControllerInput")

@@ -50,9 +50,9 @@ class DemoPlan:
         return self.record_size or self.image_size
 
 
-# 60 demonstrations at 64x80 take about 8 minutes to collect on an idle 2-core laptop, and 12
-# minutes of training about 2900 cpu-small steps on its two cores: with the evaluation (about 4
-# minutes) the demo fits 30 minutes.
+# Measured on an idle 2-core machine: 60 demonstrations at 64x80 take about 9 minutes to
+# collect, 12 minutes of training give about 2500 cpu-small steps on its two cores, and with the
+# evaluation (about 4 minutes) the whole demo took 25 minutes.
 QUICK = {
     "slippery_handover": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)),
     "block_stacking": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)),
