@@ -138,6 +138,8 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         stream(20, 100, written())
         buttons(primary=True, secondary=True)
         assert _wait(lambda: status[-1].episodes_discarded == 1, 10, spin)
+        # checked now: the next episode, started within the same second, may take its name
+        assert not second.exists()
         buttons()
         assert _wait(recording(False), 10, spin)
         # Episode 3: the CLI. (A discarded episode leaves nothing behind, so an episode started
@@ -158,7 +160,6 @@ def test_buttons_and_cli_control_episodes(recorder, typestore):
         node.destroy_node()
         graph.shutdown()
 
-    assert not second.exists()
     assert sorted(p.name for p in out.iterdir()) == sorted([first.name, third.name])
     m1 = read_metadata(first)
     assert m1.complete and m1.operator == "tester" and m1.task == "slippery_handover"
