@@ -153,6 +153,8 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     gravity = m.opt.gravity.copy()
     if floating:
         m.opt.gravity[:] = 0.0
+    if preshaped:  # the thumb phase starts where the thumb already stands
+        open_ = thumb
     try:
         return _close_and_move(m, d, acts, open_, thumb, closed, ja, ob, hb, start, tilt_deg)
     finally:
