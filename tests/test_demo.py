@@ -17,9 +17,11 @@ def test_quick_plan_fits_a_laptop_and_full_plan_is_the_papers():
     assert full.image_size == (240, 320)
     custom = demo.plan_for("block_stacking", False, 7, 2.5, 3)
     assert (custom.episodes, custom.train_minutes, custom.trials) == (7, 2.5, 3)
-    assert quick.cameras == quick.image_size == (64, 80)  # recorded at the network's size
-    wide = demo.plan_for("slippery_handover", False, None, None, None, (120, 160))
-    assert wide.cameras == (120, 160) and wide.image_size == (64, 80)
+    # recorded with a 240x320 camera's field of view, stored at the network's size
+    assert quick.cameras == (120, 160) and quick.image_size == (64, 80)
+    assert full.cameras == (240, 320)
+    small = demo.plan_for("slippery_handover", False, None, None, None, (64, 80))
+    assert small.cameras == small.image_size == (64, 80)
     with pytest.raises(ValueError, match="record size"):
         demo.plan_for("slippery_handover", False, None, None, None, (0, 160))
 

@@ -4,8 +4,9 @@ Each stage is a ``hato`` command in a process of its own, its output shown here 
 ``<out>/logs/<stage>.log``:
 
 1. collect   scripted demonstrations through the record role, one bag per episode, cameras at
-             the network's image size (``hato collect``: sim bridge, Quest reader with the
-             scripted operator, IK arm and hand controllers, recorder, each its own process)
+             120x160 (a 240x320 camera's field of view at a quarter of its pixels; ``hato
+             collect``: sim bridge, Quest reader with the scripted operator, IK arm and hand
+             controllers, recorder, each its own process)
 2. dataset   the training dataset from the bags (``hato dataset build``)
 3. train     the policy with all modalities, within a time budget (``hato train``)
 4. evaluate  seeded trials on seeds the policy never saw, through the deploy graph (sim bridge,
@@ -50,12 +51,16 @@ class DemoPlan:
         return self.record_size or self.image_size
 
 
-# Measured on an idle 2-core machine: 60 demonstrations at 64x80 take about 9 minutes to
-# collect, 12 minutes of training give about 2500 cpu-small steps on its two cores, and with the
-# evaluation (about 4 minutes) the whole demo took 25 minutes.
+# Recorded at 120x160: the aspect (and so the field of view) of the 240x320 cameras the
+# operator's plans were tuned under, at a quarter of the pixels. Recording at the network's 64x80
+# (aspect 1.25, not 1.33) widens nothing but narrows the view, and on an idle 2-core machine the
+# same 60-demonstration run then succeeded in 5 of 10 trials against 9 of 10 at 120x160.
+# Measured there: 60 demonstrations at 120x160 take about 10.5 minutes to collect, 12 minutes
+# of training give about 2500 cpu-small steps on its two cores, the evaluation about 3 minutes.
+QUICK_CAMERAS = (120, 160)
 QUICK = {
-    "slippery_handover": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)),
-    "block_stacking": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)),
+    "slippery_handover": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80), record_size=QUICK_CAMERAS),
+    "block_stacking": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80), record_size=QUICK_CAMERAS),
 }
 FULL_EPISODES = {"slippery_handover": 100, "block_stacking": 100, "wine_pouring": 300,
                  "steak_serving": 300}
@@ -66,7 +71,8 @@ def plan_for(task: str, full: bool, episodes: int | None, train_minutes: float |
     if full:
         base = DemoPlan("paper", FULL_EPISODES.get(task, 100), None, 10, (240, 320))
     else:
-        base = QUICK.get(task, DemoPlan("cpu-small", 60, 12.0, 10, (64, 80)))
+        base = QUICK.get(task, DemoPlan("cpu-small", 60, 12.0, 10, (64, 80),
+                                        record_size=QUICK_CAMERAS))
     if record_size is not None and (len(record_size) != 2 or min(record_size) <= 0):
         raise ValueError(f"record size must be two positive numbers H W, got {record_size}")
     return DemoPlan(base.preset, episodes or base.episodes,
@@ -199,9 +205,9 @@ def _run(args: argparse.Namespace, task: str, plan: DemoPlan, out: Path, st: Sta
     t = st.begin("collect", f"{plan.episodes} scripted {task} episodes through the record role, "
                             f"cameras at {ch}x{cw}" + (" (the network's size)" if (ch, cw) == (h, w)
                                                         else f" (the network takes {h}x{w})"))
-    # By default recorded at the size the network takes: each frame has a fifteenth of the
-    # pixels of a 240x320 one. The evaluation renders at the recorded size, and the dataset
-    # builder and the policy node resize the same way, so training and trials see alike pixels.
+    # By default recorded at 120x160 (QUICK_CAMERAS): a quarter of a 240x320 frame's pixels, the
+    # same field of view. The evaluation renders at the recorded size, and the dataset builder
+    # and the policy node resize the same way, so training and trials see alike pixels.
     collected = last_json(st.run("collect", [
         "collect", "--task", task, "--episodes", str(plan.episodes), "--out", str(out / "collect"),
         "--keep", "success", "--camera-height", str(ch), "--camera-width", str(cw)]), "collect")
@@ -276,8 +282,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="training time budget in minutes (default 12; --full: none)")
     p.add_argument("--trials", type=int, help="evaluation trials (default 10)")
     p.add_argument("--record-size", type=int, nargs=2, metavar=("H", "W"),
-                   help="camera size while recording (default: the network's, 64x80 for "
-                        "cpu-small; 120 160 keeps a 240x320 camera's field of view)")
+                   help="camera size while recording (default 120 160: a 240x320 camera's "
+                        "field of view; --full: 240 320)")
     p.add_argument("--out", help="output folder (default data/demo/<task>)")
     p.add_argument("--keep", action="store_true",
                    help="keep an earlier run's output (collection resumes from its ledger)")
