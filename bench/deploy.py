@@ -39,7 +39,7 @@ os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from hato_policy.ensemble import MODES, TemporalEnsemble  # noqa: E402
-from hato_policy.serving import cpu_threads  # noqa: E402
+from hato_policy.serving import inference_threads  # noqa: E402
 
 from hato import rig, roles, topics  # noqa: E402
 from hato.stop_signals import popen_held  # noqa: E402
@@ -285,7 +285,7 @@ def main() -> int:
         "server_chunks_in_jitter_runs": [j10_nice0["chunks"], j10["chunks"], j30["chunks"]],
         "latency_steps": latency,
         "checkpoints_given": trained["small"] and trained["paper"], "replayed_steps": len(frames),
-        "threads": cpu_threads(),
+        "threads": inference_threads(),
     }
     print(json.dumps(result))
     return 0

@@ -102,12 +102,12 @@ def main() -> None:
 
     from hato_policy.config import load_config
     from hato_policy.layout import lowdim_dims
-    from hato_policy.train import _collate, cpu_threads, make_dataset
+    from hato_policy.train import _collate, make_dataset, training_threads
 
     from hato.data import synthetic
     from hato.data.dataset import load
 
-    torch.set_num_threads(cpu_threads(args.threads))
+    torch.set_num_threads(training_threads(args.threads))
     torch.manual_seed(0)
     out: dict = {f"{k}_{p}": None for p in ("small", "paper")
                  for k in ("train_samples_per_s", "infer_ms")}

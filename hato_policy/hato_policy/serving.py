@@ -135,7 +135,7 @@ class InferenceWorker:
             self.publish(req, chunk, dt)
 
 
-def cpu_threads(requested: int = 0) -> int:
+def inference_threads(requested: int = 0) -> int:
     """Torch CPU threads for inference: ``requested``, or (0) half the cores, at least one.
 
     The server shares the machine with the sim, the policy node and the drivers; torch's default
@@ -148,14 +148,14 @@ def cpu_threads(requested: int = 0) -> int:
 
 def load_runner(checkpoint: str, device: str = "auto", threads: int = 0) -> Any:
     """A warmed-up :class:`hato_policy.runner.PolicyRunner` (imported here so that nodes which
-    never load a model never import torch), with ``cpu_threads(threads)`` torch threads."""
+    never load a model never import torch), with ``inference_threads(threads)`` torch threads."""
     if not checkpoint:
         raise ValueError("parameter checkpoint is empty: give a checkpoint directory")
     import torch
 
     from hato_policy.runner import PolicyRunner
 
-    torch.set_num_threads(cpu_threads(threads))
+    torch.set_num_threads(inference_threads(threads))
 
     runner = PolicyRunner.from_checkpoint(checkpoint, device=device)
     runner.warmup()

@@ -98,7 +98,7 @@ def busy_cores(sample_s: float = 0.5, times: Callable[[], tuple[float, float] | 
         return 0.0
 
 
-def cpu_threads(requested: int | None = None, busy: float | None = None) -> int:
+def training_threads(requested: int | None = None, busy: float | None = None) -> int:
     """Intra-op threads for CPU training: ``requested``, else the cores not already busy
     (``busy``: :func:`busy_cores` when not given).
 
@@ -225,7 +225,7 @@ class Run:
         self.device = pick_device(device, int(os.environ.get("LOCAL_RANK", "0")))
         self.dist = init_distributed(self.device)
         if self.device.type == "cpu" and (threads or not self.dist.enabled):
-            torch.set_num_threads(cpu_threads(threads))
+            torch.set_num_threads(training_threads(threads))
         self.config, self.out, self.log = config, Path(out_dir), log
         self.data = load(dataset_dir)
         check_fields(config, self.data)

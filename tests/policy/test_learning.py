@@ -42,8 +42,8 @@ def test_training_threads_are_the_cores_left_free_measured_now(monkeypatch):
     # the 1-minute load average only when /proc/stat cannot be read
     monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 0.0, 0.0))
     assert train_mod.busy_cores(0.0, lambda: None) == 1.7
-    assert train_mod.cpu_threads(busy=1.0) == 1
-    assert train_mod.cpu_threads(busy=1.7) == 1  # a busy machine: never fewer than one
-    assert train_mod.cpu_threads(3) == 3  # asked for: as asked
+    assert train_mod.training_threads(busy=1.0) == 1
+    assert train_mod.training_threads(busy=1.7) == 1  # a busy machine: never fewer than one
+    assert train_mod.training_threads(3) == 3  # asked for: as asked
     monkeypatch.setattr(train_mod.torch, "get_num_threads", lambda: 8)
-    assert train_mod.cpu_threads(busy=0.1) == 2  # an idle 2-core machine: both cores
+    assert train_mod.training_threads(busy=0.1) == 2  # an idle 2-core machine: both cores
