@@ -51,17 +51,12 @@ class DemoPlan:
         return self.record_size or self.image_size
 
 
-# Recorded at 120x160: the aspect (and so the field of view) of the 240x320 cameras the
-# operator's plans were tuned under, at a quarter of the pixels. Recording at the network's 64x80
-# (aspect 1.25, not 1.33) widens nothing but narrows the view, and on an idle 2-core machine the
-# same 60-demonstration run then succeeded in 5 of 10 trials against 9 of 10 at 120x160.
-# Measured there: 60 demonstrations at 120x160 take about 10.5 minutes to collect, 12 minutes
-# of training give about 2500 cpu-small steps on its two cores, the evaluation about 3 minutes.
-QUICK_CAMERAS = (120, 160)
-QUICK = {
-    "slippery_handover": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80), record_size=QUICK_CAMERAS),
-    "block_stacking": DemoPlan("cpu-small", 60, 12.0, 10, (64, 80), record_size=QUICK_CAMERAS),
-}
+# Recorded at 120x160: the aspect (and so the field of view) of the sim's 240x320 cameras at a
+# quarter of the pixels. The network's own 64x80 has a narrower aspect (1.25, not 1.33), so its
+# view is narrower; on an idle 2-core machine the same 60-demonstration run succeeded in 5 of 10
+# trials recorded at 64x80 and 9 of 10 at 120x160. Measured there at 120x160: collection about 10
+# minutes, 12 minutes of training about 2600 cpu-small steps on two cores, evaluation 3 minutes.
+QUICK = DemoPlan("cpu-small", 60, 12.0, 10, (64, 80), record_size=(120, 160))
 FULL_EPISODES = {"slippery_handover": 100, "block_stacking": 100, "wine_pouring": 300,
                  "steak_serving": 300}
 
@@ -71,8 +66,7 @@ def plan_for(task: str, full: bool, episodes: int | None, train_minutes: float |
     if full:
         base = DemoPlan("paper", FULL_EPISODES.get(task, 100), None, 10, (240, 320))
     else:
-        base = QUICK.get(task, DemoPlan("cpu-small", 60, 12.0, 10, (64, 80),
-                                        record_size=QUICK_CAMERAS))
+        base = QUICK
     if record_size is not None and (len(record_size) != 2 or min(record_size) <= 0):
         raise ValueError(f"record size must be two positive numbers H W, got {record_size}")
     return DemoPlan(base.preset, episodes or base.episodes,
@@ -205,7 +199,7 @@ def _run(args: argparse.Namespace, task: str, plan: DemoPlan, out: Path, st: Sta
     t = st.begin("collect", f"{plan.episodes} scripted {task} episodes through the record role, "
                             f"cameras at {ch}x{cw}" + (" (the network's size)" if (ch, cw) == (h, w)
                                                         else f" (the network takes {h}x{w})"))
-    # By default recorded at 120x160 (QUICK_CAMERAS): a quarter of a 240x320 frame's pixels, the
+    # By default recorded at 120x160 (QUICK): a quarter of a 240x320 frame's pixels, the
     # same field of view. The evaluation renders at the recorded size, and the dataset builder
     # and the policy node resize the same way, so training and trials see alike pixels.
     collected = last_json(st.run("collect", [
