@@ -25,8 +25,9 @@ pour tilt the body's torque about the grasp opens it.
 
 Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm",
 "body_floating_trials", "body_floating_lifted", "neck_lifted", "neck_tilted_held",
-"finger_torque_nm", "thumb_torque_nm"} (neck counts over 4 trials: two thumb settings, closed
-standing and floating).
+"finger_torque_nm", "thumb_torque_nm", "thumb_reach_mm", "thumb_reach_along_mm"} (neck counts
+over 4 trials: two thumb settings, closed standing and floating; the reach: how far the thumb's
+pad end gets in front of the palm pad, over the palm, and how far along the palm that is).
 """
 
 from __future__ import annotations
@@ -208,11 +209,35 @@ def _close_and_move(m, d, acts, open_, thumb, closed, ja, ob, hb, start, tilt_de
         tilt_slip_deg=ang, forces=forces)
 
 
+def thumb_reach(m: mujoco.MjModel, n: int = 21) -> tuple[float, float]:
+    """How far the thumb's pad end gets in front of the palm pad over the palm (mm), and how far
+    along the palm from the flange it is then (mm): the most over an n x n grid of thumb
+    commands. A thumb that is to close a grasp round a 7.6 cm bottle against the palm must get
+    past its far side, 76 mm out."""
+    d = mujoco.MjData(m)
+    hb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{SIDE}_hand")
+    tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{SIDE}_thumb_touch4")  # last row
+    qa = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
+          for j in rig.hand_joint_names(SIDE)]
+    pad = ability_hand.PALM_HALF[1] + 0.006
+    best = (-1.0, 0.0)
+    for fl, ro in itertools.product(np.linspace(0.0, 1.0, n), repeat=2):
+        d.qpos[qa] = hand_targets(0.0, fl, ro)
+        mujoco.mj_kinematics(m, d)
+        p = d.xmat[hb].reshape(3, 3).T @ (d.site_xpos[tip] - d.xpos[hb])
+        if abs(p[0]) < ability_hand.PALM_HALF[0]:
+            best = max(best, (1000 * (p[1] - pad), 1000 * p[2]))
+    return best
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a smaller grid")
     args = ap.parse_args()
     m = build()
+    reach, reach_z = thumb_reach(m)
+    print(f"thumb reach: {reach:.1f} mm in front of the palm pad, {reach_z:.1f} mm along the palm",
+          flush=True)
     t = WinePouring()
     body_r = t.BOTTLE_R + 0.004  # wall outside radius
     neck_r = t.NECK_R + 0.004
@@ -261,6 +286,7 @@ def main() -> int:
         "body_floating_trials": len(floating), "body_floating_lifted": sum(r.held for r in floating),
         "neck_lifted": sum(r.held for r in neck), "neck_tilted_held": sum(r.held for r in tilted),
         "finger_torque_nm": ability_hand.FINGER_TORQUE, "thumb_torque_nm": ability_hand.THUMB_TORQUE,
+        "thumb_reach_mm": round(reach, 1), "thumb_reach_along_mm": round(reach_z, 1),
     }))
     return 0
 
