@@ -53,3 +53,13 @@ def test_a_stage_shows_and_keeps_its_output(tmp_path, capsys):
     text = stages.run("help", ["--help"])
     assert "hato" in text and "demo" in text
     assert "demo" in capsys.readouterr().out
+
+
+def test_a_stage_whose_log_cannot_be_written_names_itself_and_the_error(tmp_path):
+    stages = demo.Stages(tmp_path, 5)
+    (tmp_path / "logs").rmdir()  # the log folder gone while the demo runs
+    (tmp_path / "logs").write_text("a file where the log folder was")
+    stages.begin("dataset", "first")
+    stages.begin("train", "second")
+    with pytest.raises(demo.StageFailed, match=r"stage 2 \(train\) stopped: .*logs"):
+        stages.run("train", ["--help"])

@@ -104,7 +104,19 @@ class Stages:
     def run(self, name: str, argv: list[str]) -> str:
         """Run ``hato <argv>``, showing its output (progress bars too); returns what it printed."""
         log_path = self.out / "logs" / f"{name}.log"
-        cmd = [sys.executable, "-m", "hato.cli.main", *argv]
+        try:
+            code, text = self._stream([sys.executable, "-m", "hato.cli.main", *argv], log_path)
+        except OSError as exc:  # a full disk, a log folder gone: say which stage it stopped
+            raise StageFailed(f"stage {self.n} ({name}) stopped: {exc}") from exc
+        if code != 0:
+            tail = "\n".join(text.splitlines()[-15:])
+            raise StageFailed(f"stage {self.n} ({name}) failed with exit code {code}; its output "
+                              f"is in {log_path}. Last lines:\n{tail}")
+        return text
+
+    @staticmethod
+    def _stream(cmd: list[str], log_path: Path) -> tuple[int, str]:
+        """Run ``cmd``, copying its output to the terminal and to ``log_path``."""
         with open(log_path, "wb") as log:
             log.write((" ".join(cmd) + "\n").encode())
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -120,12 +132,7 @@ class Stages:
                 if proc.poll() is None:  # interrupted: the stage stops its own node processes
                     proc.terminate()
                     proc.wait()
-        text = log_path.read_text(errors="replace")
-        if code != 0:
-            tail = "\n".join(text.splitlines()[-15:])
-            raise StageFailed(f"stage {self.n} ({name}) failed with exit code {code}; its output "
-                              f"is in {log_path}. Last lines:\n{tail}")
-        return text
+        return code, log_path.read_text(errors="replace")
 
 
 def last_json(text: str, stage: str) -> dict[str, Any]:
