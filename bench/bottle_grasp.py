@@ -67,6 +67,8 @@ class GraspResult:
 
 
 LIFT_M = 0.12
+# The palm pad's surface in the hand frame (y): the palm's half thickness + the pad's thickness.
+PALM_PAD_Y = ability_hand.PALM_HALF[1] + 0.006
 
 
 def build(task: str = "wine_pouring", support_z: float = 0.9) -> mujoco.MjModel:
@@ -119,9 +121,7 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     gravity on: does it hold?)."""
     t = make_task("wine_pouring")
     d = mujoco.MjData(m)
-    # Palm pad surface: palm half thickness + the pad's full thickness.
-    pad = ability_hand.PALM_HALF[1] + 0.006
-    axis_in_hand = np.array([0.0, pad + radius + palm_gap, along])
+    axis_in_hand = np.array([0.0, PALM_PAD_Y + radius + palm_gap, along])
     c = HAND_R @ axis_in_hand  # the object's axis, world x and y (the hand stands at 0, 0)
     d.mocap_pos[0] = [0.0, 0.0, support_z + height]
     state = t.initial_state(np.random.default_rng(0), "default")
@@ -219,14 +219,13 @@ def thumb_reach(m: mujoco.MjModel, n: int = 21) -> tuple[float, float]:
     tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{SIDE}_thumb_touch4")  # last row
     qa = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
           for j in rig.hand_joint_names(SIDE)]
-    pad = ability_hand.PALM_HALF[1] + 0.006
     best = (-1.0, 0.0)
     for fl, ro in itertools.product(np.linspace(0.0, 1.0, n), repeat=2):
         d.qpos[qa] = hand_targets(0.0, fl, ro)
         mujoco.mj_kinematics(m, d)
         p = d.xmat[hb].reshape(3, 3).T @ (d.site_xpos[tip] - d.xpos[hb])
         if abs(p[0]) < ability_hand.PALM_HALF[0]:
-            best = max(best, (1000 * (p[1] - pad), 1000 * p[2]))
+            best = max(best, (1000 * (p[1] - PALM_PAD_Y), 1000 * p[2]))
     return best
 
 
