@@ -1,33 +1,37 @@
 """Can one Ability Hand lift the wine-pouring bottle (0.59 kg with its beads) at its rated torques?
 
-Constructed trials: the hand hangs from a mocap body (no arm: only the hand's own servos, at the
-gains and torque limits of hato.robot.ability_hand, and the rig's contact defaults are measured);
-the task's bottle stands on a support in front of the palm, its axis across the palm. Three
-families of grasp, each closed and then lifted 12 cm:
+Constructed trials: the hand rides on a free body welded to a mocap body (no arm: only the hand's
+own servos, at the gains and torque limits of hato.robot.ability_hand, and the rig's contact
+defaults are measured); the task's bottle stands on a support in front of the palm, its axis
+across the palm. Families of grasp, each closed and then lifted 12 cm:
 
 - a side wrap of the body: thumb set, fingers closed at full grip, over a grid of placements (gap
   to the palm pad, height along the palm) and thumb settings;
-- the same with the thumb aimed first, standing out of the palm as a post on the wrist side, and
-  the fingers closed part way (so that they do not overpower the thumb);
-- a few of the first closed with gravity off ("floating": the hand closed around the bottle,
-  then gravity on: does it hold?);
-- a wrap of the neck, lifted upright and lifted while tilting 120 degrees as a pour would.
+- the same with the thumb aimed first and the fingers closed part way;
+- a few of the first closed with gravity off ("floating": the hand closed around it, then
+  gravity on: does it hold?);
+- a wrap of the neck, lifted upright and lifted while tilting 120 degrees as a pour would;
+- opposed: the thumb aimed first as a post on the wrist side, the hand brought in along the palm
+  normal so the bottle comes between the post and the open fingers, then the thumb flexes over
+  the far side and the fingers close; lifted, and lifted while tilting 120 degrees either way.
 
-What it shows (and why): the fingers are one-DOF hooks (the distal follows at 2.06x the MCP
-angle, hato.rig.PIP_COUPLING_SLOPE) about 7.6 cm long, and they reach about 5 cm out from the palm
-pad, short of the far side of a 7.6 cm body. Their first contact is always the distal tip on the
-finger-side of the bottle, pushing it toward the wrist and away from the palm, so the standing
-bottle is shoved (or tipped) before any squeeze forms; its weight acts along its axis and can only
-be carried by friction, which needs that squeeze. Doubling the torques or raising the pad friction
-to 2 does not change that (it is the geometry). A 4 cm neck fits the hooks, but
-the closing thumb tips a standing bottle, a neck closed floating is lost when lifted, and in a
-pour tilt the body's torque about the grasp opens it.
+What it shows: the fingers are one-DOF hooks about 7.6 cm long that reach about 5 cm out from the
+palm pad, short of the far side of a 7.6 cm body, so only a thumb that gets round the far side
+can hold it. Psyonic's thumb chain (hato.robot.ability_hand.THUMB_*) does: its pad reaches 8.5 cm
+in front of the palm pad; an opposed grasp lifts the bottle and holds it through a pour that
+turns the palm up. The wraps with the thumb closing from open fail: the thumb sweeps into the
+standing bottle on its way. (An earlier version hung the hand on the mocap body itself; a mocap
+body has no velocity in the solver, so friction never carried a held object along and nothing
+could be lifted.)
 
 Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm",
 "body_floating_trials", "body_floating_lifted", "neck_lifted", "neck_tilted_held",
-"finger_torque_nm", "thumb_torque_nm", "thumb_reach_mm", "thumb_reach_along_mm"} (neck counts
-over 4 trials: two thumb settings, closed standing and floating; the reach: how far the thumb's
-pad end gets in front of the palm pad, over the palm, and how far along the palm that is).
+"finger_torque_nm", "thumb_torque_nm", "opposed_trials", "opposed_lifted",
+"opposed_palm_up_held", "opposed_palm_down_held", "thumb_reach_mm", "thumb_reach_along_mm"}
+(neck counts over 4 trials: two thumb settings, closed standing and floating; opposed counts over
+its grid, tilted ones each once per direction; held: rose at least 80% of the lift and moved
+under 1 cm in the hand; the reach: how far the thumb's pad end gets in front of the palm pad,
+over the palm, and how far along the palm that is).
 """
 
 from __future__ import annotations
@@ -77,6 +81,7 @@ def build(task: str = "wine_pouring", support_z: float = 0.9) -> mujoco.MjModel:
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, HAND_R.ravel())
     hand = ability_hand.hand_mjcf_body(SIDE, gravcomp=True)
+    quat = " ".join(f"{v:.8g}" for v in q)
     xml = f"""<mujoco model="grasp_probe">
 <compiler angle="radian" autolimits="true"/>
 <option timestep="{scene.TIMESTEP}" integrator="implicitfast" solver="Newton" iterations="20"
@@ -85,12 +90,16 @@ def build(task: str = "wine_pouring", support_z: float = 0.9) -> mujoco.MjModel:
 <worldbody>
   <geom name="support" type="box" pos="0 0 {support_z - 0.01}" size="0.3 0.3 0.01" contype="1"
         conaffinity="3"/>
-  <body name="mount" mocap="true" pos="0 0 {support_z + 0.1}" quat="{q[0]} {q[1]} {q[2]} {q[3]}">
+  <body name="mount" mocap="true" pos="0 0 {support_z + 0.1}" quat="{quat}"/>
+  <body name="carrier" pos="0 0 {support_z + 0.1}" quat="{quat}" gravcomp="1">
+    <freejoint name="carrier_free"/>
+    <inertial pos="0 0 0" mass="2" diaginertia="0.01 0.01 0.01"/>
     {hand}
   </body>
   {t.mjcf()}
 </worldbody>
-<equality>{ability_hand.hand_equalities(SIDE)}</equality>
+<equality>{ability_hand.hand_equalities(SIDE)}
+  <weld name="carry" body1="mount" body2="carrier" solref="0.002 1"/></equality>
 <actuator>{scene._hand_actuators(SIDE)}</actuator>
 </mujoco>"""
     return mujoco.MjModel.from_xml_string(xml)
@@ -109,10 +118,22 @@ def _body_pose(d: mujoco.MjData, b: int) -> np.ndarray:
     return t
 
 
+def put_hand(m: mujoco.MjModel, d: mujoco.MjData, pos) -> None:
+    """Place the hand at ``pos``: the mocap target and the welded carrier, so nothing jumps.
+
+    The hand rides on a free body welded to the mocap body, not on the mocap body itself: a mocap
+    body has no velocity in the solver, so friction would not drag a held object along with it.
+    """
+    d.mocap_pos[0] = pos
+    a = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "carrier_free")]
+    d.qpos[a:a + 3] = pos
+    d.qpos[a + 3:a + 7] = d.mocap_quat[0]
+
+
 def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexor: float,
           rotator: float, tilt_deg: float = 0.0, obj: str = "bottle", radius: float = 0.038,
           support_z: float = 0.9, grip: float = 1.0, together: bool = False,
-          preshaped: bool = False, floating: bool = False) -> GraspResult:
+          preshaped: bool = False, floating: bool = False, approach: float = 0.0) -> GraspResult:
     """One grasp: the object's axis ``palm_gap`` in front of the palm pad and ``along`` the
     fingers from the hand origin, the hand ``height`` above the object's base; thumb to
     (flexor, rotator), fingers to full grip, then lift LIFT_M (and tilt ``tilt_deg`` about the
@@ -123,7 +144,9 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     d = mujoco.MjData(m)
     axis_in_hand = np.array([0.0, PALM_PAD_Y + radius + palm_gap, along])
     c = HAND_R @ axis_in_hand  # the object's axis, world x and y (the hand stands at 0, 0)
-    d.mocap_pos[0] = [0.0, 0.0, support_z + height]
+    at = np.array([0.0, 0.0, support_z + height])
+    palm_normal = HAND_R[:, 1]
+    put_hand(m, d, at - approach * palm_normal)
     state = t.initial_state(np.random.default_rng(0), "default")
     shift = np.array([c[0], c[1], support_z + 1e-4]) - state[obj][:3]
     for name, qpos in state.items():
@@ -142,20 +165,26 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     open_ = hand_targets(0.0, 0.0, 0.0)
     closed = hand_targets(grip, flexor, rotator)
     thumb = open_ if together else hand_targets(0.0, flexor, rotator)
-    if preshaped:  # the thumb was aimed on the way in: it stands where it was sent
+    post = hand_targets(0.0, 0.0, rotator) if approach > 0 else thumb
+    if preshaped or approach > 0:  # the thumb was aimed on the way in: it stands where sent
         qa = [m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in acts]
-        d.qpos[qa[4:]] = thumb[4:]
-        d.ctrl[acts] = thumb
+        d.qpos[qa[4:]] = post[4:]
+        d.ctrl[acts] = post
     mujoco.mj_forward(m, d)
     dt = m.opt.timestep
     for _ in range(int(0.2 / dt)):  # the beads settle
+        mujoco.mj_step(m, d)
+    n_in = int(0.8 / dt) if approach > 0 else 0
+    for k in range(n_in):  # in along the palm normal, the thumb standing out as a post
+        s = min(1.0, k / (0.9 * n_in))
+        d.mocap_pos[0] = at - approach * (1.0 - s * s * (3 - 2 * s)) * palm_normal
         mujoco.mj_step(m, d)
     start = d.qpos[ja:ja + 3].copy()
     gravity = m.opt.gravity.copy()
     if floating:
         m.opt.gravity[:] = 0.0
-    if preshaped:  # the thumb phase starts where the thumb already stands
-        open_ = thumb
+    if preshaped or approach > 0:  # the thumb phase starts where the thumb already stands
+        open_ = post
     try:
         return _close_and_move(m, d, acts, open_, thumb, closed, ja, ob, hb, start, tilt_deg)
     finally:
@@ -279,12 +308,32 @@ def main() -> int:
         print(f"neck thumb=({fl},{ro}) floating={float_}: rose {r.rise_mm:.0f} mm held={r.held}; tilted 120 deg: "
               f"slipped {r2.slip_mm:.0f} mm / {r2.tilt_slip_deg:.0f} deg held={r2.held}",
               flush=True)
+    # Opposed: the thumb stands out of the palm as a post on the wrist side while the hand comes
+    # in along the palm normal (the bottle between the post and the open fingers), then flexes
+    # over the far side and the fingers close; lifted, then lifted while tilting 120 degrees
+    # either way about the finger direction, as a pour does: +120 turns the palm up (the bottle
+    # comes to lie in the hand), -120 turns it down (the bottle hangs from the grasp).
+    opposed, palm_up, palm_down = [], [], []
+    for along, ro, fl in itertools.product((0.125, 0.135, 0.145), (0.85, 1.0),
+                                           (0.4, 0.7) if args.quick else (0.4, 0.55, 0.7)):
+        r = trial(m, 0.002, along, 0.07, fl, ro, radius=body_r, approach=0.09)
+        opposed.append(r)
+        up, down = (trial(m, 0.002, along, 0.07, fl, ro, radius=body_r, approach=0.09,
+                          tilt_deg=a) for a in (120.0, -120.0))
+        palm_up.append(up.held)
+        palm_down.append(down.held)
+        print(f"body, opposed along={along:.3f} thumb=({fl:.2f},{ro:.2f}): rose {r.rise_mm:.0f} "
+              f"mm, held={r.held}; tilted palm up: slipped {up.slip_mm:.0f} mm "
+              f"{up.tilt_slip_deg:.0f} deg held={up.held}; palm down: slipped {down.slip_mm:.0f} "
+              f"mm {down.tilt_slip_deg:.0f} deg held={down.held} {r.forces}", flush=True)
     print(json.dumps({
         "body_trials": len(body), "body_lifted": sum(r.held for r in body),
         "body_best_rise_mm": round(max(r.rise_mm for r in body), 1),
         "body_floating_trials": len(floating), "body_floating_lifted": sum(r.held for r in floating),
         "neck_lifted": sum(r.held for r in neck), "neck_tilted_held": sum(r.held for r in tilted),
         "finger_torque_nm": ability_hand.FINGER_TORQUE, "thumb_torque_nm": ability_hand.THUMB_TORQUE,
+        "opposed_trials": len(opposed), "opposed_lifted": sum(r.held for r in opposed),
+        "opposed_palm_up_held": sum(palm_up), "opposed_palm_down_held": sum(palm_down),
         "thumb_reach_mm": round(reach, 1), "thumb_reach_along_mm": round(reach_z, 1),
     }))
     return 0

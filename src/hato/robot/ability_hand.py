@@ -30,7 +30,15 @@ PALM_HALF = (0.042, 0.017, 0.045)  # half extents of the palm box (x, y, z)
 PALM_Z0 = 0.025  # the palm box starts this far from the flange (wrist adapter)
 FINGER_RADIUS = 0.0085
 THUMB_RADIUS = 0.0095
-THUMB_LENGTHS = (0.045, 0.040)  # metacarpal (rotator to flexor), phalanx
+# The thumb's chain, from Psyonic's MJCF of the right Ability Hand, moved so that its finger MCP
+# line is ours (+1.55 cm in y, +1.6 cm in z): the rotator's frame in the hand frame (position,
+# quaternion w x y z; the rotator turns about its z), the flexor's frame in the rotator's (3.1 cm
+# of metacarpal; the flexor turns about its z), and the pad's end in the flexor's frame (a 7 cm
+# phalanx, curved towards the flexing side, +y). The left hand mirrors it in x.
+THUMB_ROTATOR = ((-0.0240477, 0.0193813, 0.0483296),
+                 (-0.0947972, 0.0440301, -0.00419696, 0.994514))
+THUMB_FLEXOR = ((0.0278284, 0.0, 0.0147507), (0.608761, 0.793353, 0.0, 0.0))
+THUMB_TIP = (0.066, 0.025, 0.005)
 HAND_MASS = {"palm": 0.35, "proximal": 0.015, "distal": 0.012, "thumb_base": 0.03,
              "thumb": 0.02}
 # Actuators: position servos with torque limits like the hand's finger motors. The thumb servo
@@ -210,46 +218,62 @@ def _finger(side: str, finger: str, mirror: float, gc: str) -> str:
     ])
 
 
-def _thumb(side: str, mirror: float, gc: str) -> str:
-    """Thumb: a rotator about the palm's long axis, then a flexor at its base.
+def _mirrored(side: str, pos, quat) -> tuple[np.ndarray, np.ndarray]:
+    """A right-hand frame (position, quaternion) as the left hand has it (mirrored in x)."""
+    pos, quat = np.asarray(pos, dtype=float), np.asarray(quat, dtype=float)
+    if side == "right":
+        return pos, quat
+    # Mirror M = diag(-1, 1, 1): the frame M R M, i.e. quaternion (w, x, -y, -z).
+    return pos * [-1.0, 1.0, 1.0], quat * [1.0, 1.0, -1.0, -1.0]
 
-    At rotator 0 the thumb lies in the palm plane pointing out and up; negative sim rotator
-    angles swing it across the palm into opposition, the flexor bends it towards the palm side.
+
+def _thumb(side: str, gc: str) -> str:
+    """Thumb: a rotator about the palm's long axis, then a flexor at the end of its metacarpal.
+
+    The chain is Psyonic's (THUMB_ROTATOR, THUMB_FLEXOR, THUMB_TIP). At rotator 0 the thumb lies
+    in the palm plane pointing out; negative sim rotator angles swing it in front of the palm
+    (opposition), and the flexor then bends its pad towards the fingers.
     """
-    s = mirror  # +1 left (thumb on +x), -1 right
-    base = np.array([s * (PALM_HALF[0] - 0.004), 0.010, PALM_Z0 + 0.028])
-    d = _unit([s * 0.6, 0.0, 0.8])  # thumb direction at rotator 0 (in the palm plane)
-    # Thumb link frame: z along the thumb, x towards the palm side (+y of the hand), so flexing is
-    # a rotation about +y of the link (z moves towards +x).
-    q = _quat_from_z(d, [0.0, 1.0, 0.0])
+    rot_pos, rot_quat = _mirrored(side, *THUMB_ROTATOR)
+    flex_pos, flex_quat = _mirrored(side, *THUMB_FLEXOR)
+    # The phalanx: a straight part along the link's x, then a pad segment bent towards +y of
+    # the link (the side the flexor closes to), ending at the pad's tip. Built for the right
+    # hand, then mirrored.
+    tip = np.asarray(THUMB_TIP, dtype=float)
+    knee = np.array([0.036, 0.006, 0.002])
+    r = THUMB_RADIUS
+    u = _unit(tip - knee)
+    pad_len = float(np.linalg.norm(tip - knee))
+    m = np.array([-1.0 if side == "left" else 1.0, 1.0, 1.0])  # the mirror, as a scale
+    # The pad segment's frame: z along it, x towards the pad (a proper frame on either hand).
+    q_pad = _quat_from_z(m * u, m * [-u[1], u[0], 0.0])
+    root, knee = m * [0.008, 0.0, 0.0], m * knee
     rlo, rhi = sim_joint_ranges()["thumb_rotator"]
     flo, fhi = sim_joint_ranges()["thumb_flexor"]
-    l1, l2 = THUMB_LENGTHS
-    bend = 0.35  # fixed bend of the tip segment towards the pad
-    bq = [math.cos(bend / 2), 0.0, math.sin(bend / 2), 0.0]
+    axis = "0 0 1" if side == "right" else "0 0 -1"
     return "\n".join([
-        f'<body name="{side}_thumb_base" pos="{_fmt(base)}"{gc}>',
-        f'<joint name="{side}_hand_thumb_rotator" type="hinge" axis="0 0 {-s:.0f}" '
+        f'<body name="{side}_thumb_base" pos="{_fmt(rot_pos)}" quat="{_fmt(rot_quat)}"{gc}>',
+        f'<joint name="{side}_hand_thumb_rotator" type="hinge" axis="{axis}" '
         f'limited="true" range="{rlo:.6g} {rhi:.6g}" armature="{FINGER_ARMATURE}" '
         f'damping="{FINGER_DAMPING}"/>',
-        f'<inertial pos="0 0 0" mass="{HAND_MASS["thumb_base"]}" '
+        f'<inertial pos="{_fmt(flex_pos / 2)}" mass="{HAND_MASS["thumb_base"]}" '
         'diaginertia="4e-6 4e-6 4e-6"/>',
-        _geom(f"{side}_thumb_knuckle", f'type="sphere" size="{THUMB_RADIUS + 0.002:.5g}"',
-              _SKIN),
-        f'<body name="{side}_thumb_proximal" quat="{_fmt(q)}"{gc}>',
-        f'<joint name="{side}_hand_thumb_flexor" type="hinge" axis="0 1 0" '
+        _geom(f"{side}_thumb_metacarpal", f'type="capsule" fromto="0 0 0 {_fmt(flex_pos)}" '
+              f'size="{r:.5g}"', _SKIN),
+        f'<body name="{side}_thumb_proximal" pos="{_fmt(flex_pos)}" quat="{_fmt(flex_quat)}"{gc}>',
+        f'<joint name="{side}_hand_thumb_flexor" type="hinge" axis="{axis}" '
         f'limited="true" range="{flo:.6g} {fhi:.6g}" armature="{FINGER_ARMATURE}" '
         f'damping="{FINGER_DAMPING}"/>',
-        _rod_inertial(HAND_MASS["thumb"], l1, THUMB_RADIUS),
+        f'<inertial pos="{_fmt(knee / 2)}" mass="{HAND_MASS["thumb"]}" '
+        'diaginertia="1e-5 1e-5 2e-6"/>',
         _geom(f"{side}_thumb_proximal_geom",
-              f'type="capsule" fromto="0 0 0.008 0 0 {l1:.5g}" size="{THUMB_RADIUS:.5g}"',
-              _SHELL),
-        f'<body name="{side}_thumb_distal" pos="0 0 {l1:.5g}" quat="{_fmt(bq)}"{gc}>',
-        _rod_inertial(HAND_MASS["distal"], l2, THUMB_RADIUS),
+              f'type="capsule" fromto="{_fmt(root)} {_fmt(knee)}" size="{r:.5g}"', _SHELL),
+        f'<body name="{side}_thumb_distal" pos="{_fmt(knee)}" quat="{_fmt(q_pad)}"{gc}>',
+        _rod_inertial(HAND_MASS["distal"], pad_len, r),
         _geom(f"{side}_thumb_tip",
-              f'type="capsule" fromto="0 0 0.004 0 0 {l2 - THUMB_RADIUS:.5g}" '
-              f'size="{THUMB_RADIUS:.5g}"', _PAD, _TIP_FRICTION),
-        *_touch_sites(side, "thumb", l2, THUMB_RADIUS, pad="x"),
+              f'type="capsule" fromto="0 0 0 0 0 {pad_len - r:.5g}" size="{r:.5g}"', _PAD,
+              _TIP_FRICTION),
+        *_touch_sites(side, "thumb", pad_len, r, pad="x"),
         "</body>",
         "</body>",
         "</body>",
@@ -282,7 +306,7 @@ def hand_mjcf_body(side: str, pos="0 0 0", quat="1 0 0 0", gravcomp: bool = True
     ]
     for f in ("index", "middle", "ring", "pinky"):
         parts.append(_finger(side, f, mirror, gc))
-    parts.append(_thumb(side, mirror, gc))
+    parts.append(_thumb(side, gc))
     if extra:
         parts.append(extra)
     parts.append("</body>")
