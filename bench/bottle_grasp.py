@@ -17,16 +17,17 @@ across the palm. Families of grasp, each closed and then lifted 12 cm:
 
 What it shows: the fingers are one-DOF hooks about 7.6 cm long that reach about 5 cm out from the
 palm pad, short of the far side of a 7.6 cm body, so only a thumb that gets round the far side
-can hold it. Psyonic's thumb chain (hato.robot.ability_hand.THUMB_*) does: its pad reaches 8.5 cm
-in front of the palm pad; an opposed grasp lifts the bottle and holds it through a pour that
-turns the palm up. The wraps with the thumb closing from open fail: the thumb sweeps into the
-standing bottle on its way. (An earlier version hung the hand on the mocap body itself; a mocap
-body has no velocity in the solver, so friction never carried a held object along and nothing
-could be lifted.)
+can hold it. The rig's thumb model ("ability") does not get there and no family lifts the
+bottle; Psyonic's thumb chain (``--thumb psyonic``, hato.robot.ability_hand.THUMB_*) does, and
+with it the opposed grasp lifts the bottle and holds it through a tilt that turns the palm up.
+A thumb that swings in from open runs into the standing bottle, so the other families fail with
+either thumb. (An earlier version hung the hand on the mocap body itself; a mocap body has no
+velocity in the solver, so friction never carried a held object along and nothing could be
+lifted with any hand.)
 
 Last line: one JSON object {"body_trials", "body_lifted", "body_best_rise_mm",
 "body_floating_trials", "body_floating_lifted", "neck_lifted", "neck_tilted_held",
-"finger_torque_nm", "thumb_torque_nm", "opposed_trials", "opposed_lifted",
+"thumb", "finger_torque_nm", "thumb_torque_nm", "opposed_trials", "opposed_lifted",
 "opposed_palm_up_held", "opposed_palm_down_held", "thumb_reach_mm", "thumb_reach_along_mm"}
 (neck counts over 4 trials: two thumb settings, closed standing and floating; opposed counts over
 its grid, tilted ones each once per direction; held: rose at least 80% of the lift and moved
@@ -71,16 +72,17 @@ class GraspResult:
 
 
 LIFT_M = 0.12
-# The palm pad's surface in the hand frame (y): the palm's half thickness + the pad's thickness.
-PALM_PAD_Y = ability_hand.PALM_HALF[1] + 0.006
+PALM_PAD_Y = ability_hand.PALM_PAD_Y  # the palm pad's surface in the hand frame (y)
 
 
-def build(task: str = "wine_pouring", support_z: float = 0.9) -> mujoco.MjModel:
-    """The hand on a mocap body, the task's objects, and a support whose top is ``support_z``."""
+def build(task: str = "wine_pouring", support_z: float = 0.9,
+          thumb: str = "ability") -> mujoco.MjModel:
+    """The hand (its ``thumb`` model, hato.robot.ability_hand.THUMB_MODELS) on a body welded to a
+    mocap body, the task's objects, and a support whose top is ``support_z``."""
     t = make_task(task)
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, HAND_R.ravel())
-    hand = ability_hand.hand_mjcf_body(SIDE, gravcomp=True)
+    hand = ability_hand.hand_mjcf_body(SIDE, gravcomp=True, thumb=thumb)
     quat = " ".join(f"{v:.8g}" for v in q)
     xml = f"""<mujoco model="grasp_probe">
 <compiler angle="radian" autolimits="true"/>
@@ -261,15 +263,17 @@ def thumb_reach(m: mujoco.MjModel, n: int = 21) -> tuple[float, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a smaller grid")
+    ap.add_argument("--thumb", choices=ability_hand.THUMB_MODELS, default="ability",
+                    help="the thumb model: the rig's (ability) or Psyonic's chain (psyonic)")
     args = ap.parse_args()
-    m = build()
+    m = build(thumb=args.thumb)
     reach, reach_z = thumb_reach(m)
     print(f"thumb reach: {reach:.1f} mm in front of the palm pad, {reach_z:.1f} mm along the palm",
           flush=True)
     t = WinePouring()
     body_r = t.BOTTLE_R + 0.004  # wall outside radius
     neck_r = t.NECK_R + 0.004
-    gaps = (0.002, 0.012) if args.quick else (0.002, 0.010, 0.020)
+    gaps = (0.005, 0.015) if args.quick else (0.005, 0.013, 0.023)
     alongs = (0.09, 0.12) if args.quick else (0.07, 0.09, 0.11, 0.13)
     thumbs = (0.0, 1.0) if args.quick else (0.0, 0.5, 1.0)
     body = []
@@ -281,7 +285,7 @@ def main() -> int:
               flush=True)
     # The thumb aimed first and standing out of the palm as a post on the wrist side, the bottle
     # between it and the fingers, the fingers closed part way (so the thumb is not overpowered).
-    posts = itertools.product((0.001, 0.006), (0.11, 0.13) if args.quick else (0.11, 0.12, 0.13),
+    posts = itertools.product((0.004, 0.009), (0.11, 0.13) if args.quick else (0.11, 0.12, 0.13),
                               (0.75, 1.0), (0.0, 0.25), (0.5, 1.0) if args.quick else (0.5, 0.7, 1.0))
     for gap, along, fl, ro, grip in posts:
         r = trial(m, gap, along, 0.085, fl, ro, radius=body_r, grip=grip, preshaped=True)
@@ -292,7 +296,7 @@ def main() -> int:
     # Closed with gravity off (nothing can be tipped or shoved away), then gravity on and lift.
     floating = []
     for along, fl, ro in itertools.product((0.09, 0.11, 0.13), (0.5, 1.0), (0.4, 0.8)):
-        r = trial(m, 0.002, along, 0.085, fl, ro, radius=body_r, floating=True)
+        r = trial(m, 0.005, along, 0.085, fl, ro, radius=body_r, floating=True)
         floating.append(r)
         print(f"body, closed floating along={along:.2f} thumb=({fl:.1f},{ro:.1f}): pushed "
               f"{r.pushed_mm:.0f} mm, rose {r.rise_mm:.0f} mm, held={r.held} {r.forces}",
@@ -300,9 +304,9 @@ def main() -> int:
     neck_h = t.BOTTLE_H + ability_hand.PALM_HALF[0] + 0.004  # the palm clear of the shoulder
     neck, tilted = [], []
     for (fl, ro), float_ in itertools.product(((0.6, 0.4), (0.8, 0.6)), (False, True)):
-        r = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r, floating=float_)
+        r = trial(m, 0.0045, 0.125, neck_h, fl, ro, radius=neck_r, floating=float_)
         neck.append(r)
-        r2 = trial(m, 0.0015, 0.125, neck_h, fl, ro, radius=neck_r, tilt_deg=-120,
+        r2 = trial(m, 0.0045, 0.125, neck_h, fl, ro, radius=neck_r, tilt_deg=-120,
                    floating=float_)
         tilted.append(r2)
         print(f"neck thumb=({fl},{ro}) floating={float_}: rose {r.rise_mm:.0f} mm held={r.held}; tilted 120 deg: "
@@ -316,9 +320,9 @@ def main() -> int:
     opposed, palm_up, palm_down = [], [], []
     for along, ro, fl in itertools.product((0.125, 0.135, 0.145), (0.85, 1.0),
                                            (0.4, 0.7) if args.quick else (0.4, 0.55, 0.7)):
-        r = trial(m, 0.002, along, 0.07, fl, ro, radius=body_r, approach=0.09)
+        r = trial(m, 0.005, along, 0.07, fl, ro, radius=body_r, approach=0.09)
         opposed.append(r)
-        up, down = (trial(m, 0.002, along, 0.07, fl, ro, radius=body_r, approach=0.09,
+        up, down = (trial(m, 0.005, along, 0.07, fl, ro, radius=body_r, approach=0.09,
                           tilt_deg=a) for a in (120.0, -120.0))
         palm_up.append(up.held)
         palm_down.append(down.held)
@@ -331,7 +335,7 @@ def main() -> int:
         "body_best_rise_mm": round(max(r.rise_mm for r in body), 1),
         "body_floating_trials": len(floating), "body_floating_lifted": sum(r.held for r in floating),
         "neck_lifted": sum(r.held for r in neck), "neck_tilted_held": sum(r.held for r in tilted),
-        "finger_torque_nm": ability_hand.FINGER_TORQUE, "thumb_torque_nm": ability_hand.THUMB_TORQUE,
+        "thumb": args.thumb, "finger_torque_nm": ability_hand.FINGER_TORQUE, "thumb_torque_nm": ability_hand.THUMB_TORQUE,
         "opposed_trials": len(opposed), "opposed_lifted": sum(r.held for r in opposed),
         "opposed_palm_up_held": sum(palm_up), "opposed_palm_down_held": sum(palm_down),
         "thumb_reach_mm": round(reach, 1), "thumb_reach_along_mm": round(reach_z, 1),

@@ -82,6 +82,29 @@ def _ring(prefix: str, n: int, radius: float, thick: float, z0: float, z1: float
     return "".join(out)
 
 
+def _cone(prefix: str, n: int, r0: float, r1: float, thick: float, z0: float, z1: float,
+          rgba: str, extra: str = "") -> str:
+    """A conical wall of ``n`` thin boxes from radius ``r0`` at ``z0`` to ``r1`` at ``z1``."""
+    out = []
+    slope = math.atan2(r0 - r1, z1 - z0)  # the wall's lean towards the axis
+    half_len = math.hypot(r0 - r1, z1 - z0) / 2 + thick / 2
+    half_w = r0 * math.tan(math.pi / n) + thick / 2
+    rm = (r0 + r1) / 2 + thick / 2 * math.cos(slope)
+    zm = (z0 + z1) / 2 + thick / 2 * math.sin(slope)
+    cl, sl = math.cos(-slope / 2), math.sin(-slope / 2)  # the lean: about the box's y
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        ca, sa = math.cos(a / 2), math.sin(a / 2)
+        q = (ca * cl, -sa * sl, ca * sl, sa * cl)  # yaw(a) * lean
+        out.append(
+            f'<geom name="{prefix}{k}" type="box" pos="{rm * math.cos(a):.5g} '
+            f'{rm * math.sin(a):.5g} {zm:.5g}" quat="{_fmt(q)}" '
+            f'size="{thick / 2:.5g} {half_w:.5g} {half_len:.5g}" rgba="{rgba}" {_OBJ} '
+            f"{extra}/>"
+        )
+    return "".join(out)
+
+
 class Task:
     """A task: its MJCF, a seeded randomiser and the pickup/success detectors."""
 
@@ -257,6 +280,10 @@ class WinePouring(Task):
     BEAD_R = 0.0065
     STOOL_HALF = (0.16, 0.11, 0.04)
     BOTTLE_R, BOTTLE_H, NECK_R, NECK_H = 0.034, 0.17, 0.016, 0.06
+    # A sloped shoulder, as a wine bottle has, up to BOTTLE_H: beads lying on the low side slide
+    # into the neck once the neck points more than its slope (about 24 degrees) below level. A
+    # flat one holds them back until the bottle is nearly upside down.
+    SHOULDER_H = 0.04
     CUP_R, CUP_H = 0.036, 0.075
     BEADS_IN_CUP = 0.5  # fraction of beads that must end in the cup
 
@@ -282,20 +309,14 @@ class WinePouring(Task):
                  f'type="box" size="{sx} {sy} {sz}" rgba="0.45 0.33 0.22 1" {_OBJ}/></body>')
         glass = "0.55 0.75 0.6 0.55"
         R, H, nr, nh, t = self.BOTTLE_R, self.BOTTLE_H, self.NECK_R, self.NECK_H, 0.004
-        roof = []
-        for k in range(8):  # shoulder: an annulus of boxes between the neck and the wall
-            a = 2 * math.pi * k / 8
-            rm = (nr + t + R) / 2
-            roof.append(
-                f'<geom name="bottle_roof{k}" type="box" pos="{rm * math.cos(a):.5g} '
-                f'{rm * math.sin(a):.5g} {H - t / 2:.5g}" quat="{_fmt(yaw_quat(a))}" '
-                f'size="{(R - nr) / 2:.5g} {rm * math.tan(math.pi / 8) + 0.002:.5g} '
-                f'{t / 2}" rgba="{glass}" {_OBJ}/>')
+        hs = self.SHOULDER_H
+        bottle_body = (_ring("bottle_wall", 12, R, t, 0.0, H - hs, glass,
+                             'mass="0.02" friction="1.0 0.01 0.001"')
+                       + _cone("bottle_shoulder", 12, R, nr, t, H - hs, H, glass, 'mass="0.0013"'))
         bottle = _free_body("bottle", (
             f'<geom name="bottle_bottom" type="cylinder" size="{R + t} {t / 2}" pos="0 0 {t / 2}" '
             f'mass="0.25" rgba="{glass}" {_OBJ}/>'
-            + _ring("bottle_wall", 12, R, t, 0.0, H, glass, 'mass="0.02" friction="1.0 0.01 0.001"')
-            + "".join(roof)
+            + bottle_body
             + _ring("bottle_neck", 8, nr, t, H, H + nh, glass, 'mass="0.005"')))
         cup = _free_body("cup", (
             f'<geom name="cup_bottom" type="cylinder" size="{self.CUP_R + t} {t / 2}" '

@@ -268,3 +268,43 @@ def test_hands_collide_with_each_other_and_the_other_arm_only():
         assert frozenset(("left_hand", "right_hand")) not in sim.contacts()
     finally:
         sim.close()
+
+
+def _thumb_pad_end(thumb: str, side: str, rotator: float, flexor: float,
+                   site: int = 4) -> np.ndarray:
+    """The thumb pad's last touch site in the hand frame (what bench/bottle_grasp.py's reach
+    measures), for sim joint angles, on a bare hand model."""
+    from hato.robot import ability_hand
+
+    xml = (f"<mujoco><worldbody>{ability_hand.hand_mjcf_body(side, thumb=thumb)}</worldbody>"
+           f"<equality>{ability_hand.hand_equalities(side)}</equality></mujoco>")
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    d.joint(f"{side}_hand_thumb_rotator").qpos = rotator
+    d.joint(f"{side}_hand_thumb_flexor").qpos = flexor
+    mujoco.mj_kinematics(m, d)
+    return d.site(f"{side}_thumb_touch{site}").xpos.copy()
+
+
+def test_psyonic_thumb_is_mirrored_and_reaches_round_a_bottle():
+    """Psyonic's thumb chain: the left hand is the right one mirrored in x, and in opposition
+    its pad gets further in front of the palm than the rig's thumb (past a 7.6 cm bottle's far
+    side, 7.6 cm out from the pad)."""
+    from hato.robot import ability_hand
+
+    for rot, flex in ((0.0, 0.0), (-1.0, 0.0), (-1.8, 0.6)):
+        # (the two columns of touch sites swap sides in the mirror image)
+        left = _thumb_pad_end("psyonic", "left", rot, flex, site=4)
+        right = _thumb_pad_end("psyonic", "right", rot, flex, site=5)
+        np.testing.assert_allclose(left, right * [-1.0, 1.0, 1.0], atol=1e-9)
+
+    def reach(thumb: str) -> float:
+        grid = np.linspace(0.0, 1.0, 11)
+        lo, hi = rig.SIM_THUMB_ROTATOR_RANGE
+        flo, fhi = rig.SIM_THUMB_FLEXOR_RANGE
+        return max(_thumb_pad_end(thumb, "right", hi + a * (lo - hi), flo + b * (fhi - flo))[1]
+                   for a in grid for b in grid) - ability_hand.PALM_PAD_Y
+
+    assert reach("psyonic") > 0.076 > reach("ability")
+    with pytest.raises(ValueError, match="thumb must be one of"):
+        ability_hand.hand_mjcf_body("right", thumb="human")

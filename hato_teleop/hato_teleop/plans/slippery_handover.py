@@ -15,11 +15,6 @@ from hato_teleop.scripted import (
     position,
 )
 
-# The thumbs' (flexor, rotator) while each hand closes on the object (aimed in the air, then
-# held): the right hand's that picks it up, the left hand's that takes it over.
-GRASP_THUMB = (0.25, 0.3)
-RECEIVE_THUMB = (0.0, 0.5)
-
 
 def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
     """The right hand takes the object off the box with a wrapping grasp on one half (palm on
@@ -42,8 +37,7 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     # Carried high and clear of the box: a held end that sags must not land on it.
     lift_to = np.array([rng.uniform(-0.08, -0.04), -0.47 + rng.uniform(-0.02, 0.02),
                         1.03 + rng.uniform(-0.02, 0.02)])
-    thumb = GRASP_THUMB + rng.uniform(-0.03, 0.03, 2)
-    thumb_l = RECEIVE_THUMB + rng.uniform(-0.03, 0.03, 2)
+    thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
     pre = 0.3  # fingers pre-shaped while reaching
 
     def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -71,15 +65,14 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     R, L = "right", "left"
     return [
-        Phase("reach", 1.4, {R: ArmAction(wrap(R, right_off, above), grip=pre,
-                                          thumb=tuple(thumb))}),
+        Phase("reach", 1.4, {R: ArmAction(wrap(R, right_off, above), grip=pre, thumb=thumb)}),
         Phase("descend", 0.9, {R: ArmAction(wrap(R, right_off, dz), correct=False,
                                             thumb_off=True)}, settle=0.15),
         Phase("grasp", 0.5, {R: ArmAction(None, grip=grip_r)}, settle=0.3),
         Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
         Phase("carry", 1.8, {R: ArmAction(carried, correct=False)}, settle=0.3),
         Phase("receive_reach", 1.4, {L: ArmAction(wrap(L, left_off, above), grip=pre,
-                                                  thumb=tuple(thumb_l))}),
+                                                  thumb=thumb)}),
         Phase("receive_descend", 0.8, {L: ArmAction(wrap(L, left_off, dz), correct=False,
                                                     thumb_off=True)}, settle=0.15),
         Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l)}, settle=0.3),

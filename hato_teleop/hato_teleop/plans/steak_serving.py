@@ -58,12 +58,6 @@ def spatula_pose(tip: np.ndarray, heading: float, pitch: float) -> np.ndarray:
     return out
 
 
-# The thumbs' (flexor, rotator) while each hand closes on its handle (aimed in the air, then
-# held): the left hand's on the pan, the right hand's on the spatula.
-PAN_THUMB = (0.1, 0.4)
-SPATULA_THUMB = (0.1, 0.4)
-
-
 def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
     """Both hands take their tools (pan handle left, spatula handle right) and lift them; the pan
     goes back down and the left hand keeps holding it. The spatula goes into the pan steeply in
@@ -80,8 +74,7 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     lift_spatula = 0.10 + rng.uniform(0.0, 0.02)
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
-    thumb_l = tuple(PAN_THUMB + rng.uniform(-0.03, 0.03, 2))
-    thumb_r = tuple(SPATULA_THUMB + rng.uniform(-0.03, 0.03, 2))
+    thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
     press = float(rng.uniform(0.0, 0.001))  # how firmly the blade is held onto the floor
     n_strokes = 4
     push_gap = 0.015 + rng.uniform(0.0, 0.005)  # the steak stops short of the far wall
@@ -183,8 +176,8 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
 
     L, R = "left", "right"
     return [
-        Phase("reach", 2.0, {L: ArmAction(pan_grasp(above), grip=pre, thumb=thumb_l),
-                             R: ArmAction(spat_grasp(above), grip=pre, thumb=thumb_r)}),
+        Phase("reach", 2.0, {L: ArmAction(pan_grasp(above), grip=pre, thumb=thumb),
+                             R: ArmAction(spat_grasp(above), grip=pre, thumb=thumb)}),
         Phase("descend", 1.0, {L: ArmAction(pan_grasp(0.0), correct=False, thumb_off=True),
                                R: ArmAction(spat_grasp(0.0), correct=False, thumb_off=True)},
               settle=0.15),

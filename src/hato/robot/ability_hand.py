@@ -28,9 +28,15 @@ _FINGERS = {
 }
 PALM_HALF = (0.042, 0.017, 0.045)  # half extents of the palm box (x, y, z)
 PALM_Z0 = 0.025  # the palm box starts this far from the flange (wrist adapter)
+PALM_PAD_Y = PALM_HALF[1] + 0.003  # the palm pad's surface (hand y): what a grasp presses on
 FINGER_RADIUS = 0.0085
 THUMB_RADIUS = 0.0095
-# The thumb's chain, from Psyonic's MJCF of the right Ability Hand, moved so that its finger MCP
+THUMB_LENGTHS = (0.045, 0.040)  # metacarpal (rotator to flexor), phalanx
+# The thumb models: "ability" (the rig's: THUMB_LENGTHS from a flexor near the wrist) and
+# "psyonic", the chain below, which reaches round a 7.6 cm bottle (bench/bottle_grasp.py) but is
+# not the rig's yet: the operators' grasps and `make demo` are tuned on "ability".
+THUMB_MODELS = ("ability", "psyonic")
+# Psyonic's thumb chain, from Psyonic's MJCF of the right Ability Hand, moved so that its finger MCP
 # line is ours (+1.55 cm in y, +1.6 cm in z): the rotator's frame in the hand frame (position,
 # quaternion w x y z; the rotator turns about its z), the flexor's frame in the rotator's (3.1 cm
 # of metacarpal; the flexor turns about its z), and the pad's end in the flexor's frame (a 7 cm
@@ -227,8 +233,9 @@ def _mirrored(side: str, pos, quat) -> tuple[np.ndarray, np.ndarray]:
     return pos * [-1.0, 1.0, 1.0], quat * [1.0, 1.0, -1.0, -1.0]
 
 
-def _thumb(side: str, gc: str) -> str:
-    """Thumb: a rotator about the palm's long axis, then a flexor at the end of its metacarpal.
+def _psyonic_thumb(side: str, gc: str) -> str:
+    """Psyonic's thumb: a rotator about the palm's long axis, then a flexor at the end of its
+    metacarpal.
 
     The chain is Psyonic's (THUMB_ROTATOR, THUMB_FLEXOR, THUMB_TIP). At rotator 0 the thumb lies
     in the palm plane pointing out; negative sim rotator angles swing it in front of the palm
@@ -280,13 +287,62 @@ def _thumb(side: str, gc: str) -> str:
     ])
 
 
+def _thumb(side: str, mirror: float, gc: str) -> str:
+    """Thumb: a rotator about the palm's long axis, then a flexor at its base.
+
+    At rotator 0 the thumb lies in the palm plane pointing out and up; negative sim rotator
+    angles swing it across the palm into opposition, the flexor bends it towards the palm side.
+    """
+    s = mirror  # +1 left (thumb on +x), -1 right
+    base = np.array([s * (PALM_HALF[0] - 0.004), 0.010, PALM_Z0 + 0.028])
+    d = _unit([s * 0.6, 0.0, 0.8])  # thumb direction at rotator 0 (in the palm plane)
+    # Thumb link frame: z along the thumb, x towards the palm side (+y of the hand), so flexing is
+    # a rotation about +y of the link (z moves towards +x).
+    q = _quat_from_z(d, [0.0, 1.0, 0.0])
+    rlo, rhi = sim_joint_ranges()["thumb_rotator"]
+    flo, fhi = sim_joint_ranges()["thumb_flexor"]
+    l1, l2 = THUMB_LENGTHS
+    bend = 0.35  # fixed bend of the tip segment towards the pad
+    bq = [math.cos(bend / 2), 0.0, math.sin(bend / 2), 0.0]
+    return "\n".join([
+        f'<body name="{side}_thumb_base" pos="{_fmt(base)}"{gc}>',
+        f'<joint name="{side}_hand_thumb_rotator" type="hinge" axis="0 0 {-s:.0f}" '
+        f'limited="true" range="{rlo:.6g} {rhi:.6g}" armature="{FINGER_ARMATURE}" '
+        f'damping="{FINGER_DAMPING}"/>',
+        f'<inertial pos="0 0 0" mass="{HAND_MASS["thumb_base"]}" '
+        'diaginertia="4e-6 4e-6 4e-6"/>',
+        _geom(f"{side}_thumb_knuckle", f'type="sphere" size="{THUMB_RADIUS + 0.002:.5g}"',
+              _SKIN),
+        f'<body name="{side}_thumb_proximal" quat="{_fmt(q)}"{gc}>',
+        f'<joint name="{side}_hand_thumb_flexor" type="hinge" axis="0 1 0" '
+        f'limited="true" range="{flo:.6g} {fhi:.6g}" armature="{FINGER_ARMATURE}" '
+        f'damping="{FINGER_DAMPING}"/>',
+        _rod_inertial(HAND_MASS["thumb"], l1, THUMB_RADIUS),
+        _geom(f"{side}_thumb_proximal_geom",
+              f'type="capsule" fromto="0 0 0.008 0 0 {l1:.5g}" size="{THUMB_RADIUS:.5g}"',
+              _SHELL),
+        f'<body name="{side}_thumb_distal" pos="0 0 {l1:.5g}" quat="{_fmt(bq)}"{gc}>',
+        _rod_inertial(HAND_MASS["distal"], l2, THUMB_RADIUS),
+        _geom(f"{side}_thumb_tip",
+              f'type="capsule" fromto="0 0 0.004 0 0 {l2 - THUMB_RADIUS:.5g}" '
+              f'size="{THUMB_RADIUS:.5g}"', _PAD, _TIP_FRICTION),
+        *_touch_sites(side, "thumb", l2, THUMB_RADIUS, pad="x"),
+        "</body>",
+        "</body>",
+        "</body>",
+    ])
+
+
 def hand_mjcf_body(side: str, pos="0 0 0", quat="1 0 0 0", gravcomp: bool = True,
-                   extra: str = "") -> str:
+                   extra: str = "", thumb: str = "ability") -> str:
     """MJCF ``<body name="{side}_hand">`` of one Ability Hand, to be placed on the arm flange.
 
-    ``extra`` is MJCF inserted into the palm body (the scene adds the wrist camera there).
+    ``extra`` is MJCF inserted into the palm body (the scene adds the wrist camera there);
+    ``thumb`` picks one of THUMB_MODELS.
     """
     rig.check_side(side)
+    if thumb not in THUMB_MODELS:
+        raise ValueError(f"thumb must be one of {THUMB_MODELS}, got {thumb!r}")
     mirror = 1.0 if side == "left" else -1.0
     gc = ' gravcomp="1"' if gravcomp else ""
     px, py, pz = PALM_HALF
@@ -299,14 +355,14 @@ def hand_mjcf_body(side: str, pos="0 0 0", quat="1 0 0 0", gravcomp: bool = True
         _geom(f"{side}_palm", f'type="box" pos="0 0 {PALM_Z0 + pz:.5g}" '
               f'size="{px} {py} {pz}"', _SHELL, 'friction="1.0 0.02 0.001" condim="4"'),
         _geom(f"{side}_palm_pad", f'type="box" pos="0 {py:.4g} {PALM_Z0 + pz + 0.006:.5g}" '
-              f'size="{px - 0.004:.4g} 0.003 {pz - 0.01:.4g}"', _SKIN,
+              f'size="{px - 0.004:.4g} {PALM_PAD_Y - py:.4g} {pz - 0.01:.4g}"', _SKIN,
               'friction="1.0 0.02 0.001" condim="4"'),
         f'<site name="{side}_palm_center" pos="0 {py:.4g} {PALM_Z0 + pz:.5g}" size="0.004"/>',
         f'<site name="{side}_grasp_center" pos="0 0.04 {PALM_Z0 + 2 * pz:.5g}" size="0.004"/>',
     ]
     for f in ("index", "middle", "ring", "pinky"):
         parts.append(_finger(side, f, mirror, gc))
-    parts.append(_thumb(side, gc))
+    parts.append(_thumb(side, mirror, gc) if thumb == "ability" else _psyonic_thumb(side, gc))
     if extra:
         parts.append(extra)
     parts.append("</body>")
