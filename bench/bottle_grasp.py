@@ -17,8 +17,8 @@ across the palm. Families of grasp, each closed and then lifted 12 cm:
 
 What it shows: the fingers are one-DOF hooks about 7.6 cm long that reach about 5 cm out from the
 palm pad, short of the far side of a 7.6 cm body, so only a thumb that gets round the far side
-can hold it. The rig's thumb model ("ability") does not get there and no family lifts the
-bottle; Psyonic's thumb chain (``--thumb psyonic``, hato.robot.ability_hand.THUMB_*) does, and
+can hold it. The rig's thumb model ("ability") does not get there: one post grasp in 180 lifts
+the bottle (untilted), the opposed grasp never; Psyonic's thumb chain (``--thumb psyonic``, hato.robot.ability_hand.THUMB_*) does, and
 with it the opposed grasp lifts the bottle and holds it through a tilt that turns the palm up.
 A thumb that swings in from open runs into the standing bottle, so the other families fail with
 either thumb. (An earlier version hung the hand on the mocap body itself; a mocap body has no
@@ -72,7 +72,6 @@ class GraspResult:
 
 
 LIFT_M = 0.12
-PALM_PAD_Y = ability_hand.PALM_PAD_Y  # the palm pad's surface in the hand frame (y)
 
 
 def build(task: str = "wine_pouring", support_z: float = 0.9,
@@ -144,7 +143,7 @@ def trial(m: mujoco.MjModel, palm_gap: float, along: float, height: float, flexo
     gravity on: does it hold?)."""
     t = make_task("wine_pouring")
     d = mujoco.MjData(m)
-    axis_in_hand = np.array([0.0, PALM_PAD_Y + radius + palm_gap, along])
+    axis_in_hand = np.array([0.0, ability_hand.PALM_PAD_Y + radius + palm_gap, along])
     c = HAND_R @ axis_in_hand  # the object's axis, world x and y (the hand stands at 0, 0)
     at = np.array([0.0, 0.0, support_z + height])
     palm_normal = HAND_R[:, 1]
@@ -256,7 +255,7 @@ def thumb_reach(m: mujoco.MjModel, n: int = 21) -> tuple[float, float]:
         mujoco.mj_kinematics(m, d)
         p = d.xmat[hb].reshape(3, 3).T @ (d.site_xpos[tip] - d.xpos[hb])
         if abs(p[0]) < ability_hand.PALM_HALF[0]:
-            best = max(best, (1000 * (p[1] - PALM_PAD_Y), 1000 * p[2]))
+            best = max(best, (1000 * (p[1] - ability_hand.PALM_PAD_Y), 1000 * p[2]))
     return best
 
 
