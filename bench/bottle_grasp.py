@@ -17,9 +17,10 @@ across the palm. Families of grasp, each closed and then lifted 12 cm:
 
 What it shows: the fingers are one-DOF hooks about 7.6 cm long that reach about 5 cm out from the
 palm pad, short of the far side of a 7.6 cm body, so only a thumb that gets round the far side
-can hold it. The rig's thumb model ("ability") does not get there: one post grasp in 180 lifts
-the bottle (untilted), the opposed grasp never; Psyonic's thumb chain (``--thumb psyonic``, hato.robot.ability_hand.THUMB_*) does, and
-with it the opposed grasp lifts the bottle and holds it through a tilt that turns the palm up.
+can hold it. The earlier, shorter thumb model (``--thumb ability``) does not get there: one post
+grasp in 180 lifts the bottle (untilted), the opposed grasp never; Psyonic's thumb chain (the
+rig's, ``--thumb psyonic``, hato.robot.ability_hand.THUMB_*) does, and with it the opposed grasp
+lifts the bottle and holds it through a tilt that turns the palm up.
 A thumb that swings in from open runs into the standing bottle, so the other families fail with
 either thumb. (An earlier version hung the hand on the mocap body itself; a mocap body has no
 velocity in the solver, so friction never carried a held object along and nothing could be
@@ -75,7 +76,7 @@ LIFT_M = 0.12
 
 
 def build(task: str = "wine_pouring", support_z: float = 0.9,
-          thumb: str = "ability") -> mujoco.MjModel:
+          thumb: str = ability_hand.RIG_THUMB) -> mujoco.MjModel:
     """The hand (its ``thumb`` model, hato.robot.ability_hand.THUMB_MODELS) on a body welded to a
     mocap body, the task's objects, and a support whose top is ``support_z``."""
     t = make_task(task)
@@ -262,8 +263,9 @@ def thumb_reach(m: mujoco.MjModel, n: int = 21) -> tuple[float, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a smaller grid")
-    ap.add_argument("--thumb", choices=ability_hand.THUMB_MODELS, default="ability",
-                    help="the thumb model: the rig's (ability) or Psyonic's chain (psyonic)")
+    ap.add_argument("--thumb", choices=ability_hand.THUMB_MODELS, default=ability_hand.RIG_THUMB,
+                    help="the thumb model: Psyonic's chain (psyonic, the rig's) or the earlier, "
+                         "shorter one (ability)")
     args = ap.parse_args()
     m = build(thumb=args.thumb)
     reach, reach_z = thumb_reach(m)

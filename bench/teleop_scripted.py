@@ -33,28 +33,37 @@ def main() -> int:
     ap.add_argument("--mode", choices=("both", "inprocess", "graph"), default="both")
     ap.add_argument("--clock", choices=("lockstep", "fast", "real_time"), default="lockstep",
                     help="the sim clock of the graph runs")
+    ap.add_argument("--thumb", default=None,
+                    help="the sim hands' thumb model (hato.robot.ability_hand.THUMB_MODELS; "
+                         "default the rig's)")
     ap.add_argument("--domain", type=int, default=None,
                     help="ROS domain of the graph runs (default: one claimed like a collection's)")
     args = ap.parse_args()
     # SIGTERM unwinds like Ctrl-C, so a running episode stops its node processes on the way out.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
-    out: dict[str, object] = {"seeds": args.seeds, "clock": args.clock}
-    from hato_teleop.plans import PLANS
+    from hato_teleop.plans import PLANS, THUMBS
 
+    from hato.robot import ability_hand
+
+    thumb = args.thumb or ability_hand.RIG_THUMB
+    out: dict[str, object] = {"seeds": args.seeds, "clock": args.clock, "thumb": thumb}
     tasks = []
     for spec in args.tasks:
         task, _, init = spec.partition(":")
-        if task in PLANS:
-            tasks.append((spec, task, init or "default"))
-        else:
+        if task not in PLANS:
             out[f"{spec}_operator"] = "none"
             print(f"{spec}: no scripted operator", flush=True)
+        elif thumb not in THUMBS[task]:
+            out[f"{spec}_operator"] = f"needs thumb {THUMBS[task][0]}"
+            print(f"{spec}: its operator needs the {THUMBS[task][0]} thumb", flush=True)
+        else:
+            tasks.append((spec, task, init or "default"))
     if args.mode in ("both", "inprocess"):
         from hato_sim.sim import Sim
         from hato_teleop.inprocess import run_episode
 
         for spec, task, init in tasks:
-            sim = Sim(task, 0, init, camera_height=48, camera_width=64)
+            sim = Sim(task, 0, init, camera_height=48, camera_width=64, thumb=thumb)
             ok, t0 = 0, time.monotonic()
             for seed in range(args.seeds):
                 r = run_episode(task, seed, init=init, sim=sim)
@@ -77,7 +86,7 @@ def main() -> int:
             ok, incomplete, t0 = 0, 0, time.monotonic()
             for seed in range(args.seeds):
                 try:
-                    r = run(task, seed, clock=args.clock, init=init)
+                    r = run(task, seed, clock=args.clock, init=init, thumb=thumb)
                     success, pickup, st = r.success, r.pickup, r.sim_time
                 except EpisodeTimeout as e:  # no outcome: counted apart, not as a failure
                     incomplete += 1

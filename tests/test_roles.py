@@ -122,3 +122,13 @@ def test_hato_up_gives_the_inference_server_time_to_finish_a_prediction():
     spec = roles.build("inference-server", roles.RoleOptions(checkpoint="ckpt"))[0]
     worker_wait = inspect.signature(InferenceWorker.stop).parameters["timeout"].default
     assert spec.stop_grace_s > worker_wait + 5.0  # the wait, then the node's own shutdown
+
+
+def test_the_thumb_model_reaches_the_sim_and_the_scripted_operator():
+    """The sim's hands and the scripted operator's grasps must agree on the thumb model."""
+    specs = {s.name: s for s in roles.build("teleop", roles.RoleOptions(thumb="psyonic"))}
+    assert specs["sim_bridge"].params["thumb"] == "psyonic"
+    assert specs["quest_reader"].params["thumb"] == "psyonic"
+    oculus = {s.name: s for s in roles.build("teleop", roles.RoleOptions(
+        source="oculus", clock="real_time"))}
+    assert "thumb" not in oculus["quest_reader"].params  # a person needs no tuned grasps

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hato import rig, roles, topics
+from hato.robot import ability_hand
 from hato.stop_signals import popen_held
 
 # Seconds of simulated time a trial may take: about twice the scripted demonstrations (the
@@ -70,6 +71,7 @@ class EvalPlan:
     # checkpoint -> the camera size the sim renders at: the size its training images were
     # recorded at (the policy node then resizes them exactly as the dataset builder did)
     render_size: dict[str, tuple[int, int]] = field(default_factory=dict)
+    thumb: str = ""  # the sim hands' thumb model (empty: the rig's default)
 
 
 # --- seeds ------------------------------------------------------------------------------------
@@ -131,6 +133,7 @@ class DeployGraph:
     def specs(self) -> list[roles.NodeSpec]:
         p = self.plan
         opts = roles.RoleOptions(driver="sim", task=p.task, seed=p.seeds[0], init=p.init,
+                                 **({"thumb": p.thumb} if p.thumb else {}),
                                  checkpoint=self.checkpoint, server=p.server,
                                  aggregate=self.aggregate, device=p.device,
                                  record=bool(p.record), output_dir=p.record or "data/bags",
@@ -457,7 +460,8 @@ def eval_sim(args: argparse.Namespace) -> int:
     seeds = choose_seeds(n_trials, union, args.seed_start, args.seeds, args.force)
     plan = EvalPlan(list(args.checkpoint), list(args.aggregate), args.task, seeds, args.init,
                     args.clock, args.record or "", args.time_limit or 0.0, args.server,
-                    args.device, args.out or f"eval/{args.task}", train, fields, render)
+                    args.device, args.out or f"eval/{args.task}", train, fields, render,
+                    args.thumb or "")
     # The deploy graph is the evaluation's own: a ROS domain no other hato graph on this machine
     # holds (collections, demos, tests, another evaluation), so trials never hear each other.
     from hato.collect import claim_domain
@@ -485,6 +489,9 @@ def register_eval_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=None,
                    help="trials per checkpoint and mode (default 10, or as many as --seeds)")
     p.add_argument("--init", choices=["default", "rare"], default="default")
+    p.add_argument("--thumb", choices=ability_hand.THUMB_MODELS,
+                   help="the sim hands' thumb model, as the demonstrations were recorded with "
+                        "(default the rig's; wine_pouring needs psyonic)")
     p.add_argument("--clock", choices=CLOCKS, default="real",
                    help="real: the sim runs in real time, so the model's latency costs what it "
                         "would on the rig (default); lockstep: the sim advances only once the "

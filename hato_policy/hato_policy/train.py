@@ -362,7 +362,6 @@ def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | 
             f"process(es); mean-chunk baseline "
             f"ActionMSE {run.baseline_mse if run.baseline_mse is None else round(run.baseline_mse, 4)}")
     total = int(max_steps or tc.max_steps)
-    budget_s = None if max_minutes is None else 60.0 * max_minutes
     bar = None
     if dist.main and progress:
         from tqdm import tqdm
@@ -370,12 +369,14 @@ def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | 
         bar = tqdm(total=total, initial=run.step, unit="step", dynamic_ncols=True)
     global_batch = max(1, tc.batch_size // dist.world) * dist.world
     loss_sum, loss_n, window_t, window_steps = 0.0, 0, time.monotonic(), 0
-    start_step, loop_t0, eval_cost = run.step, time.monotonic(), 0.0
+    eval_cost = 0.0
+    budget = TimeBudget(total, None if max_minutes is None else 60.0 * max_minutes, t0,
+                        time.monotonic(), run.step)
     run.policy.train()
     batches = run.batches()
     while run.step < total:
         # Rank 0 decides when to stop and how long the schedule is; every rank follows.
-        stop, total = _agree(dist, run.step, total, start_step, loop_t0, t0, budget_s, eval_cost)
+        stop, total = _agree(dist, budget, run.step, eval_cost)
         if stop:
             break
         if bar is not None and bar.total != total:
@@ -433,24 +434,46 @@ def _fmt(values: list) -> str:
     return f"{values[-1]:.4f}" if values else "-"
 
 
-def _agree(dist: Dist, step: int, total: int, start_step: int, loop_t0: float, t0: float,
-           budget_s: float | None, eval_cost: float) -> tuple[bool, int]:
-    stop, new_total = False, total
-    if dist.main and budget_s is not None:
-        now = time.monotonic()
+@dataclass
+class TimeBudget:
+    """Where a time-boxed run's cosine schedule ends, and when it stops.
+
+    The end is estimated afresh at every step from the planned length (the speed measured so
+    far, never past ``planned``), not from the last estimate: a slow start (warm-up, a busy
+    machine) that pulled it in must not end the run minutes before its budget once the speed
+    picks up.
+    """
+
+    planned: int
+    budget_s: float | None
+    t0: float  # when the run started (its budget counts from here)
+    loop_t0: float  # when the training loop started
+    start_step: int
+
+    def end(self, step: int, eval_cost: float, now: float) -> tuple[bool, int]:
+        if self.budget_s is None:
+            return False, self.planned
         # Room for the final evaluation and save: twice the last one, and until one has been
         # measured, 5 % of the budget.
-        left = budget_s - (now - t0) - max(2.0 * eval_cost, 0.05 * budget_s) - 2.0
-        stop = left <= 0
-        done = step - start_step
-        if done >= 20 and not stop:  # the schedule ends where the budget does
-            per_step = (now - loop_t0) / done
-            new_total = max(step + 1, min(total, step + int(left / per_step)))
+        left = self.budget_s - (now - self.t0) - max(2.0 * eval_cost, 0.05 * self.budget_s) - 2.0
+        if left <= 0:
+            return True, self.planned
+        done = step - self.start_step
+        if done < 20:
+            return False, self.planned
+        per_step = (now - self.loop_t0) / done
+        return False, max(step + 1, min(self.planned, step + int(left / per_step)))
+
+
+def _agree(dist: Dist, budget: TimeBudget, step: int, eval_cost: float) -> tuple[bool, int]:
+    """Rank 0's :meth:`TimeBudget.end`, broadcast so that every rank follows it."""
+    stop, total = (budget.end(step, eval_cost, time.monotonic()) if dist.main
+                   else (False, budget.planned))
     if dist.enabled:
-        flags = torch.tensor([float(stop), float(new_total)], dtype=torch.float64)
+        flags = torch.tensor([float(stop), float(total)], dtype=torch.float64)
         torch_dist.broadcast(flags, 0)
-        stop, new_total = bool(flags[0]), int(flags[1])
-    return stop, new_total
+        stop, total = bool(flags[0]), int(flags[1])
+    return stop, total
 
 
 def plot_curves(history: Mapping[str, list], baseline: float | None, path: Path) -> None:

@@ -64,8 +64,9 @@ def hand_mount_quat(side: str) -> str:
     return _fmt(yaw_quat(yaw))
 
 
-def _arm(side: str) -> str:
-    hand = ability_hand.hand_mjcf_body(side, quat=hand_mount_quat(side), extra=wrist_camera(side))
+def _arm(side: str, thumb: str) -> str:
+    hand = ability_hand.hand_mjcf_body(side, quat=hand_mount_quat(side), extra=wrist_camera(side),
+                                       thumb=thumb)
     body = ur5e.arm_mjcf_body(side, tool_children=hand, gravcomp=True)
     pos = rig.ARM_BASE_XYZ[side]
     return (f'<body name="{side}_mount" pos="{_fmt(pos)}" '
@@ -109,8 +110,9 @@ def _sensors(side: str) -> str:
 
 
 def build_mjcf(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
-               camera_width: int = rig.CAMERA_WIDTH) -> str:
-    """The complete MJCF document of the rig with one task's objects."""
+               camera_width: int = rig.CAMERA_WIDTH, thumb: str = ability_hand.RIG_THUMB) -> str:
+    """The complete MJCF document of the rig with one task's objects; ``thumb`` is the hands'
+    thumb model (ability_hand.THUMB_MODELS)."""
     tx, ty = layout.TABLE_CENTER_XY
     hx, hy, hz = layout.TABLE_HALF
     rx, ry = layout.RISER_CENTER_XY
@@ -163,8 +165,8 @@ def build_mjcf(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
         rgba="0.3 0.3 0.32 1" contype="1" conaffinity="3"/>
   <camera name="head" pos="{_fmt(layout.HEAD_CAMERA_POS)}" xyaxes="{head_axes}"
           fovy="{layout.HEAD_CAMERA_FOVY}"/>
-  {_arm("left")}
-  {_arm("right")}
+  {_arm("left", thumb)}
+  {_arm("right", thumb)}
   {task.mjcf()}
 </worldbody>
 <equality>
@@ -188,8 +190,9 @@ def build_mjcf(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
 
 
 def build_model(task: Task, camera_height: int = rig.CAMERA_HEIGHT,
-                camera_width: int = rig.CAMERA_WIDTH) -> mujoco.MjModel:
-    m = mujoco.MjModel.from_xml_string(build_mjcf(task, camera_height, camera_width))
+                camera_width: int = rig.CAMERA_WIDTH,
+                thumb: str = ability_hand.RIG_THUMB) -> mujoco.MjModel:
+    m = mujoco.MjModel.from_xml_string(build_mjcf(task, camera_height, camera_width, thumb))
     set_robot_collisions(m, True)
     return m
 

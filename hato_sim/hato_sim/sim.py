@@ -60,7 +60,10 @@ class Sim:
 
     def __init__(self, task: str = "block_stacking", seed: int = 0, init: str = "default",
                  camera_height: int = rig.CAMERA_HEIGHT, camera_width: int = rig.CAMERA_WIDTH,
-                 physics_hz: float = 1.0 / scene.TIMESTEP):
+                 physics_hz: float = 1.0 / scene.TIMESTEP, thumb: str = ability_hand.RIG_THUMB):
+        if thumb not in ability_hand.THUMB_MODELS:
+            raise ValueError(f"thumb must be one of {ability_hand.THUMB_MODELS}, got {thumb!r}")
+        self.thumb = thumb  # the hands' thumb model (ability_hand.THUMB_MODELS)
         if not 200.0 <= float(physics_hz) <= 2000.0:
             raise ValueError(f"physics_hz must be within 200..2000 (the servo gains are tuned "
                              f"for 500), got {physics_hz}")
@@ -79,7 +82,7 @@ class Sim:
     # --- setup -----------------------------------------------------------------------------
     def _load(self, task: Task) -> None:
         self.close_renderers()
-        m = scene.build_model(task, self.camera_height, self.camera_width)
+        m = scene.build_model(task, self.camera_height, self.camera_width, self.thumb)
         m.opt.timestep = self._timestep
         self.model, self.data, self.task = m, mujoco.MjData(m), task
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731

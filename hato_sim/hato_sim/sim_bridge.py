@@ -31,6 +31,7 @@ import numpy as np
 from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
+from hato.robot import ability_hand
 from hato_sim import fastmsg
 from hato_sim.sim import Sim, SimulationDiverged
 from hato_sim.tasks import TASKS
@@ -94,6 +95,9 @@ class SimBridge(Node):
             raise ValueError(f"parameter lockstep_topics must be a non-empty subset of "
                              f"{command_topics}, got {self.lockstep_topics}")
         physics_hz = float(_param(self, "physics_hz", 500.0, "physics rate (Hz)"))
+        thumb = str(_param(self, "thumb", ability_hand.RIG_THUMB,
+                           f"the hands' thumb model: {' | '.join(ability_hand.THUMB_MODELS)} "
+                           "(psyonic: the real hand's chain, needed to hold the wine bottle)"))
         self.state_hz = float(_param(self, "state_hz", 100.0, "joint state/touch/pose rate (Hz)"))
         self.camera_hz = float(_param(self, "camera_hz", 10.0, "camera frame rate (Hz)"))
         self.objects_hz = float(_param(self, "objects_hz", 30.0, "/sim/objects rate (Hz)"))
@@ -121,7 +125,8 @@ class SimBridge(Node):
             raise ValueError(f"unknown task {task!r}; known tasks: {sorted(TASKS)}")
         self.cameras = [c for c in rig.CAMERAS if c in cams] if enable else []
 
-        self.sim = Sim(task, seed, init, camera_height=h, camera_width=w, physics_hz=physics_hz)
+        self.sim = Sim(task, seed, init, camera_height=h, camera_width=w, physics_hz=physics_hz,
+                       thumb=thumb)
         self.dt = self.sim.timestep
 
         # --- publishers: exactly the rig's state rows, plus the sim's own topics ---------------
@@ -159,7 +164,7 @@ class SimBridge(Node):
         self.ticks = 0
         self.timer = self.create_timer(TICK_S if self.real_time else FAST_TICK_S, self.tick)
         self.get_logger().info(
-            f"sim {task} seed {seed} ({init}), physics {physics_hz:g} Hz, state "
+            f"sim {task} seed {seed} ({init}), {thumb} thumb, physics {physics_hz:g} Hz, state "
             f"{self.state_hz:g} Hz, cameras {self.cameras or 'off'} at {self.camera_hz:g} Hz "
             f"{w}x{h}, clock {self.clock}")
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hato import roles, topics
+from hato.robot import ability_hand
 from hato.stop_signals import popen_held
 
 
@@ -34,10 +35,11 @@ class GraphEpisode:
 
 
 def node_commands(task: str, seed: int, real_time: bool = False, clock: str = "",
-                  init: str = "default") -> list[tuple[str, list[str]]]:
+                  init: str = "default", thumb: str = ability_hand.RIG_THUMB
+                  ) -> list[tuple[str, list[str]]]:
     """(name, argv) of every node of the scripted teleop role."""
-    opts = roles.RoleOptions(driver="sim", task=task, seed=seed, init=init, source="scripted",
-                             real_time=real_time, clock=clock, cameras=False)
+    opts = roles.RoleOptions(driver="sim", task=task, seed=seed, init=init, thumb=thumb,
+                             source="scripted", real_time=real_time, clock=clock, cameras=False)
     out = []
     for spec in roles.build("teleop", opts):  # cameras off: the operator needs no images
         out.append((spec.name, spec.program(sys.executable)))
@@ -50,7 +52,8 @@ class EpisodeTimeout(RuntimeError):
 
 def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: float | None = None,
         real_time: bool = False, log_dir: str | None = None, clock: str = "",
-        init: str = "default", joints: bool = False) -> GraphEpisode:
+        init: str = "default", joints: bool = False,
+        thumb: str = ability_hand.RIG_THUMB) -> GraphEpisode:
     """Run one episode; the processes are always stopped before this returns. ``joints`` keeps
     the arm joint positions the sim published (for comparing runs). ``max_sim_time`` defaults to
     the task's episode time (hato_teleop.plans.episode_time)."""
@@ -74,7 +77,7 @@ def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: f
     node = None
     started_here = not graph.ok()
     try:
-        for name, cmd in node_commands(task, seed, real_time, clock, init):
+        for name, cmd in node_commands(task, seed, real_time, clock, init, thumb):
             out = subprocess.DEVNULL
             if log_dir:
                 out = open(os.path.join(log_dir, f"{name}.log"), "w")  # noqa: SIM115

@@ -55,9 +55,10 @@ def observe(sim, obs: OperatorObservation) -> OperatorObservation:
 def run_episode(task: str, seed: int, init: str = "default", max_time: float | None = None,
                 quest_hz: float = 72.0,
                 arm_hz: float = 100.0, hand_hz: float = 30.0, hand_max_step: float = 0.1,
-                sim=None, verbose: bool = False) -> EpisodeResult:
+                sim=None, verbose: bool = False, thumb: str | None = None) -> EpisodeResult:
     """One episode; ``max_time`` (simulated seconds) defaults to the task's
-    (hato_teleop.plans.episode_time)."""
+    (hato_teleop.plans.episode_time). The hands' thumb model is ``sim``'s, else ``thumb``
+    (default: the rig's)."""
     from hato_sim.sim import Sim
 
     from hato_teleop.plans import episode_time
@@ -65,10 +66,13 @@ def run_episode(task: str, seed: int, init: str = "default", max_time: float | N
     if max_time is None:
         max_time = episode_time(task)
     if sim is None:
-        sim = Sim(task, seed, init, camera_height=48, camera_width=64)
+        sim = Sim(task, seed, init, camera_height=48, camera_width=64,
+                  **({"thumb": thumb} if thumb else {}))
     else:
+        if thumb and thumb != sim.thumb:
+            raise ValueError(f"thumb {thumb!r} asked for, but the sim has {sim.thumb!r}")
         sim.reset(task, seed, init)
-    op = ScriptedOperator(task, seed)
+    op = ScriptedOperator(task, seed, thumb=sim.thumb)
     arms = {s: ArmTeleop(s, "ik", rate_hz=arm_hz) for s in rig.SIDES}
     hands = {s: HandMapper("relative") for s in rig.SIDES}
     hand_cmd = {s: np.array(rig.HAND_RESET_NORM, dtype=float) for s in rig.SIDES}

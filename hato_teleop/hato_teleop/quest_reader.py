@@ -24,6 +24,7 @@ import numpy as np
 from hato import graph, lockstep, rig, topics
 from hato.graph import Node, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
+from hato.robot import ability_hand
 from hato_teleop.messages import controller_input_msg, controller_pose_msg
 from hato_teleop.oculus import AdbSource, QuestFrame
 
@@ -118,7 +119,10 @@ class QuestReader(Node):
         self.lockstep = bool(self.declare_parameter("lockstep", False, d(
             description="answer each tick of the sim bridge's lockstep clock instead of "
                         "publishing on a timer")).value)
-        self.operator = make_operator(task, seed)
+        thumb = str(self.declare_parameter("thumb", ability_hand.RIG_THUMB, d(
+            description="the sim hands' thumb model, which the operator's grasps are tuned "
+                        f"for: {' | '.join(ability_hand.THUMB_MODELS)}")).value)
+        self.operator = make_operator(task, seed, thumb=thumb)
         self.obs = OperatorObservation()
         self.period = 1.0 / rate
         self._episode = None
@@ -144,7 +148,7 @@ class QuestReader(Node):
                                      q(topics.hand_joint_states(s)))
         if not self.lockstep:
             self.create_timer(self.period, self._scripted_tick)
-        self.get_logger().info(f"scripted operator for {task}, seed {seed}"
+        self.get_logger().info(f"scripted operator for {task}, seed {seed}, {thumb} thumb"
                                f"{', lockstep' if self.lockstep else ''}")
 
     def _on_objects(self, msg) -> None:

@@ -96,6 +96,7 @@ class OperatorObservation:
     hand_q: dict[str, np.ndarray] = field(default_factory=dict)  # hardware radians
     task: str = ""
     success: bool = False
+    thumb: str = ability_hand.RIG_THUMB  # the hands' thumb model (the grasps are tuned per model)
 
     def ready(self) -> bool:
         return bool(self.objects) and all(s in self.eef and s in self.hand_q for s in rig.SIDES)
@@ -129,6 +130,7 @@ class ArmAction:
     # reads (until a later phase sets a new ``thumb`` goal).
     thumb_off: bool = False
     correct: bool = True  # close the loop on the seen hand position (free-space motion)
+    straight: bool = False  # no path bend: a careful move beside an object that could tip
 
 
 @dataclass
@@ -173,7 +175,9 @@ class ScriptedOperator:
 
     def __init__(self, task: str, seed: int = 0, translation_scale: float =
                  DEFAULT_TRANSLATION_SCALE, quest_rotation: np.ndarray | None = None,
-                 thumb_mapping: str = "relative"):
+                 thumb_mapping: str = "relative", thumb: str = ability_hand.RIG_THUMB):
+        if thumb not in ability_hand.THUMB_MODELS:
+            raise ValueError(f"thumb must be one of {ability_hand.THUMB_MODELS}, got {thumb!r}")
         if task not in _plans():
             raise ValueError(f"no scripted operator for task {task!r}; have {sorted(_plans())}")
         if thumb_mapping not in ("relative", "absolute"):
@@ -181,11 +185,18 @@ class ScriptedOperator:
         self.scale = float(translation_scale)
         self.qrot = DEFAULT_QUEST_ROTATION if quest_rotation is None else quest_rotation
         self.thumb_mapping = thumb_mapping
+        self.thumb = thumb
         self.reset(task, seed)
 
     def reset(self, task: str, seed: int) -> None:
         if task not in _plans():
             raise ValueError(f"no scripted operator for task {task!r}; have {sorted(_plans())}")
+        from hato_teleop.plans import THUMBS
+
+        if self.thumb not in THUMBS[task]:
+            raise ValueError(f"the {task} operator's grasps need the thumb model "
+                             f"{' or '.join(THUMBS[task])}, the rig has {self.thumb!r}: run the "
+                             f"sim with thumb {THUMBS[task][0]!r}")
         self.task, self.seed = task, int(seed)
         self.rng = np.random.default_rng([int(seed), 4242])
         self.pace = float(self.rng.uniform(0.85, 1.2))
@@ -212,6 +223,7 @@ class ScriptedOperator:
     def step(self, obs: OperatorObservation) -> QuestFrame:
         if self.t0 is None:
             self.t0 = obs.t
+            obs.thumb = self.thumb
             self.plan = _plans()[self.task](obs, self.rng)
         t = obs.t - self.t0
         if t >= self.t_engage:
@@ -284,7 +296,8 @@ class ScriptedOperator:
                 # A path bend sideways of the motion, a few per cent of its length.
                 perp = np.cross(d, self.rng.normal(size=3)) if n > 0.02 else np.zeros(3)
                 pn = float(np.linalg.norm(perp))
-                a.bend = perp / pn * n * float(self.rng.uniform(0.0, 0.12)) if pn > 0 else perp
+                bend = float(self.rng.uniform(0.0, 0.12))  # drawn either way: same stream
+                a.bend = perp / pn * n * bend if pn > 0 and not act.straight else np.zeros(3)
             else:
                 a.goal = a.start
                 a.bend = np.zeros(3)

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from hato import topics
+from hato.robot import ability_hand
 
 LEDGER = "collect.jsonl"
 KEEP = ("success", "all")
@@ -184,9 +185,11 @@ class RecordGraph:
     """The record role as one supervised ``hato up`` process, its output in ``log``."""
 
     def __init__(self, task: str, init: str, bags_dir: Path, log: Path, clock: str = "lockstep",
-                 camera_height: int = 240, camera_width: int = 320, env: dict | None = None):
+                 camera_height: int = 240, camera_width: int = 320, env: dict | None = None,
+                 thumb: str = ability_hand.RIG_THUMB):
         self.cmd = [sys.executable, "-m", "hato.cli.main", "up", "record", "--driver", "sim",
-                    "--task", task, "--init", init, "--source", "scripted", "--clock", clock,
+                    "--task", task, "--init", init, "--thumb", thumb, "--source", "scripted",
+                    "--clock", clock,
                     "--output-dir", str(bags_dir),
                     "-p", f"sim_bridge:camera_height:={camera_height}",
                     "-p", f"sim_bridge:camera_width:={camera_width}"]
@@ -292,7 +295,7 @@ def worker(args: argparse.Namespace) -> int:
     log = out / "logs" / f"worker{args.worker}_domain{dom}.log"
     driver = None
     g = RecordGraph(args.task, args.init, out / "bags", log, args.clock, args.camera_height,
-                    args.camera_width, env)
+                    args.camera_width, env, args.thumb)
     try:
         with g:
             graph.init(args=[], domain_id=dom)
@@ -327,9 +330,11 @@ def worker(args: argparse.Namespace) -> int:
 def collect(task: str, episodes: int, out: Path, jobs: int = 1, init: str = "default",
             keep: str = "success", first_seed: int = 0, clock: str = "lockstep",
             episode_timeout: float = 40.0, settle: float = 1.0, camera_height: int = 240,
-            camera_width: int = 320, progress: bool = True) -> dict[str, Any]:
+            camera_width: int = 320, progress: bool = True,
+            thumb: str = ability_hand.RIG_THUMB) -> dict[str, Any]:
     """Record seeds ``first_seed .. first_seed + episodes - 1`` (those not done yet) with
-    ``jobs`` parallel record graphs; returns the summary over all of them."""
+    ``jobs`` parallel record graphs (the sim hands with the ``thumb`` model); returns the summary
+    over all of them."""
     from tqdm import tqdm
 
     if keep not in KEEP:
@@ -352,7 +357,7 @@ def collect(task: str, episodes: int, out: Path, jobs: int = 1, init: str = "def
                "--init", init, "--seeds", ",".join(map(str, part)), "--out", str(out),
                "--keep", keep, "--clock", clock, "--episode-timeout", str(episode_timeout),
                "--settle", str(settle), "--camera-height", str(camera_height),
-               "--camera-width", str(camera_width)]
+               "--camera-width", str(camera_width), "--thumb", thumb]
         procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, bufsize=1))
     errors: list[str] = []
     done_before = sum(1 for s in seeds if s in ledger)
@@ -420,6 +425,7 @@ def _worker_main(argv: list[str] | None = None) -> int:
     p.add_argument("--settle", type=float, default=1.0)
     p.add_argument("--camera-height", type=int, default=240)
     p.add_argument("--camera-width", type=int, default=320)
+    p.add_argument("--thumb", default=ability_hand.RIG_THUMB)
     return worker(p.parse_args(argv))
 
 

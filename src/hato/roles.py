@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hato.rig import CAMERAS, SIDES
+from hato.robot import ability_hand
 
 # How long ``hato up`` waits after SIGTERM before it kills a node: a few seconds for most, long
 # for the recorder, which finishes the open bag (a compression backlog on a busy machine can
@@ -62,6 +63,7 @@ class RoleOptions:
     task: str = "slippery_handover"
     seed: int = 0
     init: str = "default"
+    thumb: str = ability_hand.RIG_THUMB  # the sim hands' thumb model (ability_hand.THUMB_MODELS)
     source: str = "scripted"  # quest_reader source: oculus | scripted | replay
     real_time: bool = True
     clock: str = ""  # sim clock: real_time | fast | lockstep; empty: from real_time
@@ -85,7 +87,7 @@ def rig_nodes(o: RoleOptions) -> list[NodeSpec]:
     """The rig: the simulation, or the hardware drivers. Both speak the same topics."""
     if o.driver == "sim":
         return [NodeSpec("sim_bridge", "hato_sim.sim_bridge",
-                         {"task": o.task, "seed": o.seed, "init": o.init,
+                         {"task": o.task, "seed": o.seed, "init": o.init, "thumb": o.thumb,
                           "real_time": o.real_time, "cameras": o.cameras,
                           **({"clock": o.clock} if o.clock else {})})]
     if o.driver == "hw":
@@ -125,7 +127,8 @@ def teleop_nodes(o: RoleOptions) -> list[NodeSpec]:
         raise ValueError("the lockstep clock needs the scripted source (a person or a replay "
                          "cannot wait for the simulation)")
     nodes = [NodeSpec("quest_reader", "hato_teleop.quest_reader",
-                      {"source": o.source, "task": o.task, "seed": o.seed, **_time(o),
+                      {"source": o.source, "task": o.task, "seed": o.seed,
+                       **({"thumb": o.thumb} if o.source == "scripted" else {}), **_time(o),
                        **_lockstep(o)})]
     for side in SIDES:
         nodes.append(NodeSpec(f"{side}_arm_ik_controller", "hato_teleop.arm_ik_controller",

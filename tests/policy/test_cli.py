@@ -78,3 +78,26 @@ def test_help_texts_explain_the_commands():
     assert "mse" in ev.format_help()
     with pytest.raises(SystemExit):
         parser.parse_args(["eval"])
+
+
+def test_a_slow_start_does_not_cut_the_time_budget_short():
+    """A time-boxed run whose first steps were slow (2 s each) pulls its schedule's end in;
+    when the steps get faster (0.1 s) the end moves out again, up to the plan and never past
+    it, and the run stops only when the budget is spent. Walked step by step as the training
+    loop does: a loop that kept its shrunken end would stop at about step 380 of 600 s."""
+    from hato_policy.train import TimeBudget
+
+    budget = TimeBudget(planned=4000, budget_s=600.0, t0=0.0, loop_t0=0.0, start_step=0)
+    step, now, total, ends = 0, 0.0, 4000, []
+    while step < total:
+        stop, total = budget.end(step, 0.0, now)
+        if stop:
+            break
+        ends.append(total)
+        now += 2.0 if step < 100 else 0.1
+        step += 1
+    assert min(ends) < 400  # the slow start pulled the end in
+    assert now > 560.0  # and yet the run used its budget (less the room for the final save)
+    assert 3000 < step <= 4000 and max(ends) <= 4000
+    assert TimeBudget(1200, 600.0, 0.0, 0.0, 0).end(1000, 0.0, 20.0) == (False, 1200)
+    assert TimeBudget(1200, None, 0.0, 0.0, 0).end(1000, 0.0, 1e6) == (False, 1200)

@@ -308,3 +308,24 @@ def test_psyonic_thumb_is_mirrored_and_reaches_round_a_bottle():
     assert reach("psyonic") > 0.076 > reach("ability")
     with pytest.raises(ValueError, match="thumb must be one of"):
         ability_hand.hand_mjcf_body("right", thumb="human")
+
+
+def test_the_sim_builds_either_thumb_model_and_names_a_bad_one():
+    from hato_sim.sim import Sim
+
+    sim = Sim("wine_pouring", 0, camera_height=24, camera_width=32, thumb="psyonic")
+    try:
+        assert sim.thumb == "psyonic"
+        # Psyonic's chain has a metacarpal capsule that the earlier thumb does not.
+        assert mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_GEOM,
+                                 "right_thumb_metacarpal") >= 0
+    finally:
+        sim.close()
+    earlier = Sim("wine_pouring", 0, camera_height=24, camera_width=32, thumb="ability")
+    try:
+        assert mujoco.mj_name2id(earlier.model, mujoco.mjtObj.mjOBJ_GEOM,
+                                 "right_thumb_metacarpal") < 0
+    finally:
+        earlier.close()
+    with pytest.raises(ValueError, match="thumb must be one of"):
+        Sim("wine_pouring", 0, camera_height=24, camera_width=32, thumb="human")

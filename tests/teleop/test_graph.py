@@ -19,12 +19,13 @@ from hato import topics
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-@pytest.mark.parametrize("task,init", [("slippery_handover", "default"),
-                                       ("block_stacking", "default"),
-                                       ("block_stacking", "rare"),
-                                       ("steak_serving", "default")])
+@pytest.mark.parametrize("task,init,thumb", [("slippery_handover", "default", "ability"),
+                                             ("block_stacking", "default", "ability"),
+                                             ("block_stacking", "rare", "ability"),
+                                             ("steak_serving", "default", "ability"),
+                                             ("wine_pouring", "default", "psyonic")])
 def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tmp_path, task,
-                                                                 init):
+                                                                 init, thumb):
     from hato_teleop.graph_episode import run
     from hato_teleop.plans import episode_time
 
@@ -32,7 +33,7 @@ def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tm
     # is); bench/teleop_scripted.py runs 20 seeds per task the same way. The episode stops at
     # success; its time limit is the task's.
     ep = run(task, 0, max_sim_time=episode_time(task), wall_timeout=7.0 * episode_time(task),
-             log_dir=str(tmp_path), clock="lockstep", init=init)
+             log_dir=str(tmp_path), clock="lockstep", init=init, thumb=thumb)
     logs = {p.name: p.read_text()[-800:] for p in tmp_path.iterdir()}
     assert ep.status_messages > 0, logs
     assert ep.pickup, logs

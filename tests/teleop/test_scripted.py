@@ -19,6 +19,9 @@ def sims():
 
     out = {t: Sim(t, 0, camera_height=48, camera_width=64)
            for t in ("slippery_handover", "block_stacking", "steak_serving")}
+    # Psyonic's thumb: the earlier one cannot hold the bottle.
+    out["wine_pouring"] = Sim("wine_pouring", 0, camera_height=48, camera_width=64,
+                              thumb="psyonic")
     yield out
     for s in out.values():
         s.close()
@@ -52,7 +55,8 @@ def test_operator_stream_is_seeded_and_varies(sims):
     assert trig[0] == 0.0 and trig.max() > 0.5
 
 
-@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking", "steak_serving"])
+@pytest.mark.parametrize("task", ["slippery_handover", "block_stacking", "steak_serving",
+                                  "wine_pouring"])
 def test_operator_completes_task_through_the_teleop_cores(sims, task):
     r = run_episode(task, 0, sim=sims[task])
     assert r.pickup and r.success, r
@@ -92,3 +96,17 @@ def test_handover_thumb_is_aimed_in_the_air_then_left_alone(sims):
 def test_unknown_task_is_a_clear_error():
     with pytest.raises(ValueError, match="no scripted operator"):
         ScriptedOperator("juggling", 0)
+
+
+def test_an_operator_refuses_a_thumb_its_grasps_are_not_tuned_for():
+    with pytest.raises(ValueError, match="thumb model psyonic"):
+        ScriptedOperator("wine_pouring", 0, thumb="ability")
+    with pytest.raises(ValueError, match="thumb must be one of"):
+        ScriptedOperator("slippery_handover", 0, thumb="human")
+    assert ScriptedOperator("wine_pouring", 0, thumb="psyonic").thumb == "psyonic"
+
+
+@pytest.mark.parametrize("task", ["slippery_handover", "steak_serving"])
+def test_handover_and_serving_also_work_with_psyonics_thumb(task):
+    r = run_episode(task, 0, thumb="psyonic")
+    assert r.pickup and r.success, r

@@ -15,6 +15,15 @@ from hato_teleop.scripted import (
     position,
 )
 
+# Thumb (flexor, rotator) aimed in the air before each grasp, per thumb model. The earlier thumb
+# lies behind the object for both hands. Psyonic's longer one: the picking hand's barely flexed
+# behind the object, the receiving hand's swung all the way under the palm and unflexed so that
+# it does not push the object out of the other hand; chosen for tolerance, since a policy
+# trained on these demonstrations does not place a hand as exactly as this script does (the
+# settings that do best when each grasp is missed by a centimetre and a few degrees).
+GRASP_THUMB = {"ability": (0.45, 0.27), "psyonic": (0.1, 0.3)}
+RECEIVE_THUMB = {"ability": (0.45, 0.27), "psyonic": (0.0, 0.9)}
+
 
 def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
     """The right hand takes the object off the box with a wrapping grasp on one half (palm on
@@ -37,7 +46,10 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     # Carried high and clear of the box: a held end that sags must not land on it.
     lift_to = np.array([rng.uniform(-0.08, -0.04), -0.47 + rng.uniform(-0.02, 0.02),
                         1.03 + rng.uniform(-0.02, 0.02)])
-    thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
+    jitter = rng.uniform(-0.03, 0.03, size=2)
+    grasp, receive = GRASP_THUMB[obs.thumb], RECEIVE_THUMB[obs.thumb]
+    thumb = (grasp[0] + float(jitter[0]), grasp[1] + float(jitter[1]))
+    receive_thumb = (max(0.0, receive[0] + float(jitter[0])), receive[1] + float(jitter[1]))
     pre = 0.3  # fingers pre-shaped while reaching
 
     def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +84,7 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
         Phase("lift", 1.0, {R: ArmAction(moved(R, [0.0, 0.0, 0.08]), correct=False)}),
         Phase("carry", 1.8, {R: ArmAction(carried, correct=False)}, settle=0.3),
         Phase("receive_reach", 1.4, {L: ArmAction(wrap(L, left_off, above), grip=pre,
-                                                  thumb=thumb)}),
+                                                  thumb=receive_thumb)}),
         Phase("receive_descend", 0.8, {L: ArmAction(wrap(L, left_off, dz), correct=False,
                                                     thumb_off=True)}, settle=0.15),
         Phase("receive_grasp", 0.5, {L: ArmAction(None, grip=grip_l)}, settle=0.3),

@@ -58,6 +58,13 @@ def spatula_pose(tip: np.ndarray, heading: float, pitch: float) -> np.ndarray:
     return out
 
 
+# Thumb (flexor, rotator) aimed in the air before each hand takes its handle, per thumb model:
+# Psyonic's longer thumb under the handle and barely flexed, so that the fingers close the handle
+# against it.
+PAN_THUMB = {"ability": (0.45, 0.27), "psyonic": (0.1, 0.4)}
+SPATULA_THUMB = {"ability": (0.45, 0.27), "psyonic": (0.1, 0.4)}
+
+
 def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> list[Phase]:
     """Both hands take their tools (pan handle left, spatula handle right) and lift them; the pan
     goes back down and the left hand keeps holding it. The spatula goes into the pan steeply in
@@ -74,7 +81,10 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     lift_spatula = 0.10 + rng.uniform(0.0, 0.02)
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
-    thumb = (0.45 + float(rng.uniform(-0.03, 0.03)), 0.27 + float(rng.uniform(-0.03, 0.03)))
+    jitter = rng.uniform(-0.03, 0.03, size=2)
+    pan, spat = PAN_THUMB[obs.thumb], SPATULA_THUMB[obs.thumb]
+    pan_thumb = (pan[0] + float(jitter[0]), pan[1] + float(jitter[1]))
+    spatula_thumb = (spat[0] + float(jitter[0]), spat[1] + float(jitter[1]))
     press = float(rng.uniform(0.0, 0.001))  # how firmly the blade is held onto the floor
     n_strokes = 4
     push_gap = 0.015 + rng.uniform(0.0, 0.005)  # the steak stops short of the far wall
@@ -176,8 +186,8 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
 
     L, R = "left", "right"
     return [
-        Phase("reach", 2.0, {L: ArmAction(pan_grasp(above), grip=pre, thumb=thumb),
-                             R: ArmAction(spat_grasp(above), grip=pre, thumb=thumb)}),
+        Phase("reach", 2.0, {L: ArmAction(pan_grasp(above), grip=pre, thumb=pan_thumb),
+                             R: ArmAction(spat_grasp(above), grip=pre, thumb=spatula_thumb)}),
         Phase("descend", 1.0, {L: ArmAction(pan_grasp(0.0), correct=False, thumb_off=True),
                                R: ArmAction(spat_grasp(0.0), correct=False, thumb_off=True)},
               settle=0.15),

@@ -4,17 +4,26 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from hato import collect as core
+from hato.robot import ability_hand
 
 
 def run(args: argparse.Namespace) -> int:
+    from hato_teleop.plans import THUMBS
+
+    if args.thumb not in THUMBS.get(args.task, (args.thumb,)):
+        print(f"hato collect: the {args.task} operator's grasps need --thumb "
+              f"{' or '.join(THUMBS[args.task])} (the {args.thumb} thumb cannot do the task)",
+              file=sys.stderr)
+        return 2
     summary = core.collect(
         args.task, args.episodes, Path(args.out or f"data/collect/{args.task}_{args.init}"),
         jobs=args.jobs, init=args.init, keep=args.keep, first_seed=args.seed, clock=args.clock,
         episode_timeout=args.episode_timeout, settle=args.settle,
-        camera_height=args.camera_height, camera_width=args.camera_width)
+        camera_height=args.camera_height, camera_width=args.camera_width, thumb=args.thumb)
     print(json.dumps(summary))
     return 0
 
@@ -29,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="slippery_handover, block_stacking, wine_pouring or steak_serving")
     p.add_argument("--init", choices=["default", "rare"], default="default",
                    help="sim initialisation (rare: blocks turned every which way)")
+    p.add_argument("--thumb", choices=ability_hand.THUMB_MODELS, default=ability_hand.RIG_THUMB,
+                   help="the sim hands' thumb model (wine_pouring needs psyonic; default "
+                        f"{ability_hand.RIG_THUMB})")
     p.add_argument("--episodes", type=int, required=True,
                    help="number of seeds (episodes) to cover, from --seed on")
     p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")

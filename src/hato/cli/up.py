@@ -19,6 +19,7 @@ import sys
 import time
 
 from hato import roles
+from hato.robot import ability_hand
 from hato.stop_signals import Terminated, install_stop_handlers, popen_held
 
 GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
@@ -26,7 +27,7 @@ GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
 
 def _options(args: argparse.Namespace) -> roles.RoleOptions:
     return roles.RoleOptions(
-        driver=args.driver, task=args.task, seed=args.seed, init=args.init,
+        driver=args.driver, task=args.task, seed=args.seed, init=args.init, thumb=args.thumb,
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
         real_time=not args.fast, clock=args.clock, cameras=not args.no_cameras,
         record=args.record, output_dir=args.output_dir, checkpoint=args.checkpoint or "",
@@ -195,6 +196,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sim seed of the first episode")
     p.add_argument("--init", choices=["default", "rare"], default="default",
                    help="sim initialisation")
+    p.add_argument("--thumb", choices=ability_hand.THUMB_MODELS, default=ability_hand.RIG_THUMB,
+                   help="the sim hands' thumb model: psyonic (the real hand's chain; wine_pouring "
+                        f"needs it) or ability (the earlier, shorter one); default "
+                        f"{ability_hand.RIG_THUMB}")
     p.add_argument("--source", choices=["oculus", "scripted", "replay"],
                    help="quest_reader source: the Quest app over adb, the scripted operator, a bag "
                         "(default: scripted with --driver sim, oculus with --driver hw)")

@@ -5,7 +5,8 @@ normal (the side the fingers curl towards), x is lateral. The left hand is the m
 right one in x: the thumb sits on +x for the left hand and on -x for the right.
 
 Each finger has an actuated MCP joint and a passive PIP joint tied to it by the four-bar coupling
-(an equality constraint in the scene); the thumb has a rotator and a flexor. Six touch sites cover
+(an equality constraint in the scene); the thumb has a rotator and a flexor, on one of two
+kinematic chains (THUMB_MODELS: Psyonic's, or an earlier shorter one). Six touch sites cover
 each finger tip in the hardware order.
 """
 
@@ -32,10 +33,14 @@ PALM_PAD_Y = PALM_HALF[1] + 0.003  # the palm pad's surface (hand y): what a gra
 FINGER_RADIUS = 0.0085
 THUMB_RADIUS = 0.0095
 THUMB_LENGTHS = (0.045, 0.040)  # metacarpal (rotator to flexor), phalanx
-# The thumb models: "ability" (the rig's: THUMB_LENGTHS from a flexor near the wrist) and
-# "psyonic", the chain below, which reaches round a 7.6 cm bottle (bench/bottle_grasp.py) but is
-# not the rig's yet: the operators' grasps and `make demo` are tuned on "ability".
+# The thumb models: "psyonic", the real hand's (the chain below: it reaches round a 7.6 cm bottle
+# and holds it, bench/bottle_grasp.py), and "ability", an earlier, shorter approximation
+# (THUMB_LENGTHS from a flexor near the wrist) that cannot lift the wine bottle. The sim takes
+# either (its ``thumb`` parameter). The default is still "ability": `make demo`'s handover
+# policy, trained on the scripted demonstrations, reached 9/10 with it and 2-3/10 with Psyonic's
+# (BENCHMARKS.md), so the default changes once a demo with Psyonic's thumb reaches its target.
 THUMB_MODELS = ("ability", "psyonic")
+RIG_THUMB = "ability"
 # Psyonic's thumb chain, from Psyonic's MJCF of the right Ability Hand, moved so that its finger MCP
 # line is ours (+1.55 cm in y, +1.6 cm in z): the rotator's frame in the hand frame (position,
 # quaternion w x y z; the rotator turns about its z), the flexor's frame in the rotator's (3.1 cm
@@ -334,7 +339,7 @@ def _thumb(side: str, mirror: float, gc: str) -> str:
 
 
 def hand_mjcf_body(side: str, pos="0 0 0", quat="1 0 0 0", gravcomp: bool = True,
-                   extra: str = "", thumb: str = "ability") -> str:
+                   extra: str = "", thumb: str = RIG_THUMB) -> str:
     """MJCF ``<body name="{side}_hand">`` of one Ability Hand, to be placed on the arm flange.
 
     ``extra`` is MJCF inserted into the palm body (the scene adds the wrist camera there);
