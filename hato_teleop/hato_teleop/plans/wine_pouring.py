@@ -23,7 +23,7 @@ PALM_IN = np.array([-1.0, 0.0, 0.0])  # both palms face -x: each hand stands on 
 # The opposed grasp (bench/bottle_grasp.py): the thumb aimed in the air as a post on the wrist
 # side, the hand brought down beside the object, then the thumb flexes round the far side and
 # the fingers close. The object's axis sits ALONG from the flange along the fingers, GAP off the
-# palm pad, and the flange HEIGHT above the object's base.
+# palm pad; the grasp centre is *_HEIGHT above the object's base.
 THUMB_POST = (0.0, 0.9)
 THUMB_WRAP = (0.55, 0.9)
 CUP_THUMB_WRAP, CUP_GRIP = (0.45, 0.9), 0.6  # the light cup: a softer squeeze shoves it less
@@ -107,15 +107,19 @@ def plan_wine_pouring(obs: OperatorObservation, rng: np.random.Generator) -> lis
     def cup_at(base: np.ndarray, dz: float = 0.0) -> Target:
         return lambda o: _side_grasp(base + UP * (h_c + dz), cup_r, along, GAP)
 
-    def to_pour(o: OperatorObservation) -> np.ndarray:
-        # Turn the bottle as it sits in the hand about its axis at the hand, see where the
-        # mouth would go, and shift the hand so that it goes over the cup instead.
-        b, hand = o.objects["bottle"], o.grasp_world("right")
+    def mouth_shift(o: OperatorObservation, turn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # Turn the bottle as it sits in the hand by ``turn`` about its axis at the hand: the
+        # pivot, and the shift that would put the turned mouth over the cup.
+        b = o.objects["bottle"]
         pivot = b[:3, 3] + b[:3, 2] * h_b
-        tilted_mouth = pivot + _rot_y(TILT) @ (b[:3, 2] * mouth + b[:3, 3] - pivot)
+        turned_mouth = pivot + turn @ (b[:3, 2] * mouth + b[:3, 3] - pivot)
         goal = o.objects["cup"][:3, 3] + [lead, 0.0, W.CUP_H + rim_gap]
-        d = goal - tilted_mouth
-        aim["pivot"], aim["upright"] = pivot + d, hand.copy()
+        return pivot, goal - turned_mouth
+
+    def to_pour(o: OperatorObservation) -> np.ndarray:
+        # Where the hand, still upright, must be for the whole turn to end over the cup.
+        pivot, d = mouth_shift(o, _rot_y(TILT))
+        aim["pivot"], aim["upright"] = pivot + d, o.grasp_world("right").copy()
         aim["upright"][:3, 3] += d
         return aim["upright"]
 
@@ -134,15 +138,12 @@ def plan_wine_pouring(obs: OperatorObservation, rng: np.random.Generator) -> lis
 
     def pour_from(done: float) -> Target:
         # Aimed again part way over (the bottle slides in the hand as it turns): turn the rest
-        # of the way about the bottle as it now sits, and shift so the mouth ends over the cup.
+        # of the way about the bottle as it now sits, shifted so the mouth ends over the cup.
         def f(o: OperatorObservation) -> np.ndarray:
-            b = o.objects["bottle"]
-            pivot = b[:3, 3] + b[:3, 2] * h_b
             rest = _rot_y((1.0 - done) * TILT)
-            mouth_end = pivot + rest @ (b[:3, 2] * mouth + b[:3, 3] - pivot)
-            goal = o.objects["cup"][:3, 3] + [lead, 0.0, W.CUP_H + rim_gap]
-            out = _about_axis(o.grasp_world(R), pivot, rest)
-            out[:3, 3] += goal - mouth_end
+            pivot, d = mouth_shift(o, rest)
+            out = _about_axis(o.grasp_world("right"), pivot, rest)
+            out[:3, 3] += d
             return out
         return f
 
