@@ -191,12 +191,9 @@ class ScriptedOperator:
     def reset(self, task: str, seed: int) -> None:
         if task not in _plans():
             raise ValueError(f"no scripted operator for task {task!r}; have {sorted(_plans())}")
-        from hato_teleop.plans import THUMBS
+        from hato_teleop.plans import check_thumb
 
-        if self.thumb not in THUMBS[task]:
-            raise ValueError(f"the {task} operator's grasps need the thumb model "
-                             f"{' or '.join(THUMBS[task])}, the rig has {self.thumb!r}: run the "
-                             f"sim with thumb {THUMBS[task][0]!r}")
+        check_thumb(task, self.thumb)
         self.task, self.seed = task, int(seed)
         self.rng = np.random.default_rng([int(seed), 4242])
         self.pace = float(self.rng.uniform(0.85, 1.2))

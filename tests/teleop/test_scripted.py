@@ -99,7 +99,7 @@ def test_unknown_task_is_a_clear_error():
 
 
 def test_an_operator_refuses_a_thumb_its_grasps_are_not_tuned_for():
-    with pytest.raises(ValueError, match="thumb model psyonic"):
+    with pytest.raises(ValueError, match="--thumb psyonic"):
         ScriptedOperator("wine_pouring", 0, thumb="ability")
     with pytest.raises(ValueError, match="thumb must be one of"):
         ScriptedOperator("slippery_handover", 0, thumb="human")

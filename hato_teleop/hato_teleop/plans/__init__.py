@@ -27,6 +27,16 @@ THUMBS: dict[str, tuple[str, ...]] = {"slippery_handover": ("ability", "psyonic"
                                       "steak_serving": ("ability", "psyonic"),
                                       "wine_pouring": ("psyonic",)}
 
+
+
+def check_thumb(task: str, thumb: str) -> None:
+    """Refuse, naming the thumb to use, a thumb model the task's operator is not tuned for."""
+    tuned = THUMBS.get(task, (thumb,))
+    if thumb not in tuned:
+        raise ValueError(f"the {task} operator's grasps need --thumb {' or '.join(tuned)} "
+                         f"(the sim's thumb parameter), not {thumb!r}")
+
+
 # Simulated seconds a scripted episode may take before it counts as failed (the plan's nominal
 # duration at the slowest pace, with room to spare).
 EPISODE_TIME_S: dict[str, float] = {"steak_serving": 40.0, "wine_pouring": 36.0}
@@ -37,4 +47,5 @@ def episode_time(task: str) -> float:
     return EPISODE_TIME_S.get(task, DEFAULT_EPISODE_TIME_S)
 
 
-__all__ = ["DEFAULT_EPISODE_TIME_S", "EPISODE_TIME_S", "PLANS", "THUMBS", "episode_time"]
+__all__ = ["DEFAULT_EPISODE_TIME_S", "EPISODE_TIME_S", "PLANS", "THUMBS", "check_thumb",
+           "episode_time"]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from hato import collect as core
@@ -12,13 +11,9 @@ from hato.robot import ability_hand
 
 
 def run(args: argparse.Namespace) -> int:
-    from hato_teleop.plans import THUMBS
+    from hato_teleop.plans import check_thumb
 
-    if args.thumb not in THUMBS.get(args.task, (args.thumb,)):
-        print(f"hato collect: the {args.task} operator's grasps need --thumb "
-              f"{' or '.join(THUMBS[args.task])} (the {args.thumb} thumb cannot do the task)",
-              file=sys.stderr)
-        return 2
+    check_thumb(args.task, args.thumb)  # before anything starts (main reports it, exit 2)
     summary = core.collect(
         args.task, args.episodes, Path(args.out or f"data/collect/{args.task}_{args.init}"),
         jobs=args.jobs, init=args.init, keep=args.keep, first_seed=args.seed, clock=args.clock,

@@ -27,11 +27,9 @@ GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
 
 def _options(args: argparse.Namespace) -> roles.RoleOptions:
     if args.driver == "sim" and (args.source or "scripted") == "scripted":
-        from hato_teleop.plans import THUMBS
+        from hato_teleop.plans import check_thumb
 
-        if args.thumb not in THUMBS.get(args.task, (args.thumb,)):
-            raise ValueError(f"the {args.task} operator's grasps need --thumb "
-                             f"{' or '.join(THUMBS[args.task])}, not {args.thumb}")
+        check_thumb(args.task, args.thumb)
     return roles.RoleOptions(
         driver=args.driver, task=args.task, seed=args.seed, init=args.init, thumb=args.thumb,
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
