@@ -134,11 +134,10 @@ def test_the_thumb_model_reaches_the_sim_and_the_scripted_operator():
     assert "thumb" not in oculus["quest_reader"].params  # a person needs no tuned grasps
 
 
-def test_hato_up_refuses_a_scripted_task_with_a_thumb_its_operator_is_not_tuned_for(capsys):
+
+def test_hato_up_passes_the_thumb_to_the_sim_and_the_operator(capsys):
     from hato.cli.main import main
 
-    assert main(["up", "teleop", "--task", "wine_pouring", "--list"]) == 2
-    assert "--thumb psyonic" in capsys.readouterr().err
     assert main(["up", "teleop", "--task", "wine_pouring", "--thumb", "psyonic", "--list"]) == 0
     listed = capsys.readouterr().out
-    assert "thumb:=psyonic" in listed
+    assert listed.count("thumb:=psyonic") == 2  # sim_bridge and quest_reader

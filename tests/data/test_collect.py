@@ -60,11 +60,3 @@ def test_collect_resumes_after_an_interruption_without_repeating_seeds(graph_dom
     third = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert json.loads(third.stdout.strip().splitlines()[-1])["recorded_now"] == 0
 
-
-def test_collect_refuses_a_thumb_the_operator_is_not_tuned_for(tmp_path, capsys):
-    from hato.cli.main import main
-
-    assert main(["collect", "--task", "wine_pouring", "--episodes", "1", "--thumb", "ability",
-                 "--out", str(tmp_path / "wp")]) == 2
-    assert "--thumb psyonic" in capsys.readouterr().err
-    assert not (tmp_path / "wp").exists()  # nothing started, nothing written

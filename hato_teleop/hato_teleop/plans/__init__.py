@@ -30,7 +30,8 @@ THUMBS: dict[str, tuple[str, ...]] = {"slippery_handover": ("ability", "psyonic"
 
 
 def check_thumb(task: str, thumb: str) -> None:
-    """Refuse, naming the thumb to use, a thumb model the task's operator is not tuned for."""
+    """Refuse, naming the thumb to use, a thumb model the task's operator is not tuned for (the
+    scripted quest_reader then stops at start with this message)."""
     tuned = THUMBS.get(task, (thumb,))
     if thumb not in tuned:
         raise ValueError(f"the {task} operator's grasps need --thumb {' or '.join(tuned)} "

@@ -11,9 +11,6 @@ from hato.robot import ability_hand
 
 
 def run(args: argparse.Namespace) -> int:
-    from hato_teleop.plans import check_thumb
-
-    check_thumb(args.task, args.thumb)  # before anything starts (main reports it, exit 2)
     summary = core.collect(
         args.task, args.episodes, Path(args.out or f"data/collect/{args.task}_{args.init}"),
         jobs=args.jobs, init=args.init, keep=args.keep, first_seed=args.seed, clock=args.clock,

@@ -26,10 +26,6 @@ GRACE_SEC = roles.STOP_GRACE_S  # nodes without a grace of their own
 
 
 def _options(args: argparse.Namespace) -> roles.RoleOptions:
-    if args.driver == "sim" and (args.source or "scripted") == "scripted":
-        from hato_teleop.plans import check_thumb
-
-        check_thumb(args.task, args.thumb)
     return roles.RoleOptions(
         driver=args.driver, task=args.task, seed=args.seed, init=args.init, thumb=args.thumb,
         source=args.source or ("scripted" if args.driver == "sim" else "oculus"),
