@@ -196,7 +196,11 @@ class QuestReader(Node):
             self._pending = t_ns
             return
         self.obs.t = t_ns * 1e-9
-        frame = self.operator.step(self.obs) if self.obs.ready() else self.operator.frame()
+        if self.obs.ready():
+            frame = self.operator.step(self.obs)
+            self._log_phase()
+        else:
+            frame = self.operator.frame()
         frame.stamp_ns = t_ns
         self._last_frame = frame
         self.publish_frame(frame)
@@ -211,15 +215,21 @@ class QuestReader(Node):
         if not self.obs.ready():
             return
         frame = self.operator.step(self.obs)
-        if self.operator.phase != self._phase:
-            self._phase = self.operator.phase
-            g = {s: np.round(self.obs.grasp_world(s)[:3, 3], 3).tolist() for s in rig.SIDES}
-            obj = {k: np.round(v[:3, 3], 3).tolist() for k, v in self.obs.objects.items()}
-            self.get_logger().info(f"t={self.obs.t:.2f} phase {self._phase}; hands {g}; "
-                                   f"objects {obj}; thumb "
-                                   f"{np.round(np.rad2deg(self.obs.hand_q['right'][4:]), 1)}")
+        self._log_phase()
         frame.stamp_ns = now.nanoseconds
         self.publish_frame(frame)
+
+    def _log_phase(self) -> None:
+        """One line per phase the operator enters (on either clock): where the hands and objects
+        were, what a failed episode's log is read for."""
+        if self.operator.phase == self._phase:
+            return
+        self._phase = self.operator.phase
+        g = {s: np.round(self.obs.grasp_world(s)[:3, 3], 3).tolist() for s in rig.SIDES}
+        obj = {k: np.round(v[:3, 3], 3).tolist() for k, v in self.obs.objects.items()}
+        self.get_logger().info(f"t={self.obs.t:.2f} phase {self._phase}; hands {g}; "
+                               f"objects {obj}; thumb "
+                               f"{np.round(np.rad2deg(self.obs.hand_q['right'][4:]), 1)}")
 
     # --- replay ----------------------------------------------------------------------------
     def _init_replay(self, rate: float) -> None:

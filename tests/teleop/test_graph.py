@@ -38,6 +38,8 @@ def test_scripted_operator_completes_the_task_through_the_graph(graph_domain, tm
     assert ep.status_messages > 0, logs
     assert ep.pickup, logs
     assert ep.success, logs
+    # The operator's phases are in its log on the lockstep clock too (what a failure is read by).
+    assert " phase reach;" in (tmp_path / "quest_reader.log").read_text(), logs
 
 
 def test_an_episode_cut_by_the_wall_clock_has_no_outcome(graph_domain):
