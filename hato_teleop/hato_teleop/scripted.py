@@ -77,6 +77,11 @@ def _slerp_rot(r0: np.ndarray, r1: np.ndarray, s: float) -> np.ndarray:
     return (np.eye(3) + math.sin(a) * k + (1 - math.cos(a)) * k @ k) @ r0
 
 
+def jittered(thumb: tuple[float, float], jitter) -> tuple[float, float]:
+    """A (flexor, rotator) thumb setting with the seed's jitter added to each."""
+    return thumb[0] + float(jitter[0]), thumb[1] + float(jitter[1])
+
+
 def position(t: np.ndarray) -> np.ndarray:
     return t[:3, 3]
 

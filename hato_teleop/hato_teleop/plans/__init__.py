@@ -28,7 +28,6 @@ THUMBS: dict[str, tuple[str, ...]] = {"slippery_handover": ("ability", "psyonic"
                                       "wine_pouring": ("psyonic",)}
 
 
-
 def check_thumb(task: str, thumb: str) -> None:
     """Refuse, naming the thumb to use, a thumb model the task's operator is not tuned for (the
     scripted quest_reader then stops at start with this message)."""

@@ -11,6 +11,7 @@ from hato_teleop.scripted import (
     Target,
     axis_x,
     hand_frame,
+    jittered,
     moved,
     position,
 )
@@ -47,9 +48,9 @@ def plan_slippery_handover(obs: OperatorObservation, rng: np.random.Generator) -
     lift_to = np.array([rng.uniform(-0.08, -0.04), -0.47 + rng.uniform(-0.02, 0.02),
                         1.03 + rng.uniform(-0.02, 0.02)])
     jitter = rng.uniform(-0.03, 0.03, size=2)
-    grasp, receive = GRASP_THUMB[obs.thumb], RECEIVE_THUMB[obs.thumb]
-    thumb = (grasp[0] + float(jitter[0]), grasp[1] + float(jitter[1]))
-    receive_thumb = (max(0.0, receive[0] + float(jitter[0])), receive[1] + float(jitter[1]))
+    thumb = jittered(GRASP_THUMB[obs.thumb], jitter)
+    flex, rot = jittered(RECEIVE_THUMB[obs.thumb], jitter)
+    receive_thumb = (max(0.0, flex), rot)
     pre = 0.3  # fingers pre-shaped while reaching
 
     def across(o: OperatorObservation, toward_left: bool) -> tuple[np.ndarray, np.ndarray]:

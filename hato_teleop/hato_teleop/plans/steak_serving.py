@@ -13,6 +13,7 @@ from hato_teleop.scripted import (
     Phase,
     Target,
     hand_frame,
+    jittered,
     moved,
     position,
 )
@@ -82,9 +83,8 @@ def plan_steak_serving(obs: OperatorObservation, rng: np.random.Generator) -> li
     grip_l = 0.9 + float(rng.uniform(-0.03, 0.03))
     grip_r = 0.9 + float(rng.uniform(-0.03, 0.03))
     jitter = rng.uniform(-0.03, 0.03, size=2)
-    pan, spat = PAN_THUMB[obs.thumb], SPATULA_THUMB[obs.thumb]
-    pan_thumb = (pan[0] + float(jitter[0]), pan[1] + float(jitter[1]))
-    spatula_thumb = (spat[0] + float(jitter[0]), spat[1] + float(jitter[1]))
+    pan_thumb = jittered(PAN_THUMB[obs.thumb], jitter)
+    spatula_thumb = jittered(SPATULA_THUMB[obs.thumb], jitter)
     press = float(rng.uniform(0.0, 0.001))  # how firmly the blade is held onto the floor
     n_strokes = 4
     push_gap = 0.015 + rng.uniform(0.0, 0.005)  # the steak stops short of the far wall
