@@ -26,6 +26,8 @@ from hato_policy.safety import ActionGuard, Limits, check_chunk
 # Why a step commands what it commands.
 EXECUTING, REPEATING = "executing", "repeating"
 WAITING, STALE, NO_STATE = "holding: no chunk yet", "holding: server stale", "no rig state"
+# Round trips the status carries, newest last: more than a 1 s status period's chunks at 10 Hz.
+ROUND_TRIPS_KEPT = 40
 
 
 @dataclass
@@ -43,6 +45,46 @@ class ControlCounters:
     ignored: int = 0  # from a previous episode, or too late to be used
     holds: int = 0  # steps spent holding
     last_refusal: str = ""
+
+
+@dataclass(frozen=True)
+class LockstepDelay:
+    """On the lockstep clock, how many control steps after its observation a chunk is used.
+
+    The modelled inference time of a machine or a network, independent of how fast this one
+    runs: a fixed ``steps``, or one of ``samples`` per observation (measured round trips turned
+    into steps by :func:`delay_steps`), drawn from the episode's seed and the step so that a
+    rerun of the same seeds sees the same delays.
+    """
+
+    steps: int = 1
+    samples: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if int(self.steps) < 1:
+            raise ValueError(f"a lockstep delay is at least 1 control step, got {self.steps}")
+        bad = [d for d in self.samples if int(d) < 1]
+        if bad:
+            raise ValueError(f"sampled lockstep delays must be at least 1 step, got {bad}")
+
+    def for_observation(self, episode_seed: int, step: int) -> int:
+        """The delay of the chunk answering the observation of ``step`` (steps since the
+        episode began) in the episode of ``episode_seed``."""
+        if not self.samples:
+            return int(self.steps)
+        rng = np.random.default_rng([int(episode_seed) & 0xFFFFFFFF, max(int(step), 0)])
+        return int(self.samples[int(rng.integers(len(self.samples)))])
+
+
+def delay_steps(round_trips_s: list[float], rate_hz: float = rig.CONTROL_RATE_HZ) -> list[int]:
+    """Measured round trips (s) as lockstep delays: a chunk that arrives within a control
+    period is used at the next step (1), one that takes 1.2 periods at the second (2), ..."""
+    out = []
+    for rt in round_trips_s:
+        if not (math.isfinite(rt) and rt >= 0):
+            raise ValueError(f"a round trip must be a finite number of seconds >= 0, got {rt}")
+        out.append(max(1, math.ceil(rt * rate_hz - 1e-9)))
+    return out
 
 
 class PolicyController:
@@ -74,6 +116,8 @@ class PolicyController:
         self._sent: dict[int, float] = {}  # step -> when its observation was sent
         self._in_flight: tuple[int, float] | None = None  # (step, sent) not answered yet
         self._round_trips: deque[float] = deque(maxlen=10)
+        self.round_trips_total = 0  # every chunk's round trip counted since the start
+        self.round_trips_recent: deque[float] = deque(maxlen=ROUND_TRIPS_KEPT)
 
     @property
     def horizon(self) -> int:
@@ -132,6 +176,8 @@ class PolicyController:
         sent = self._sent.get(start)
         if sent is not None:
             self._round_trips.append(now - sent)
+            self.round_trips_recent.append(now - sent)
+            self.round_trips_total += 1
         return True
 
     @property

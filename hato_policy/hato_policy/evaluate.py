@@ -50,6 +50,7 @@ class Trial:
     refused: int = 0
     hold_steps: int = 0
     latency_s: float = float("nan")
+    round_trips_s: list[float] = field(default_factory=list)  # every chunk's, in order
     bag: str = ""
 
 
@@ -72,6 +73,10 @@ class EvalPlan:
     # recorded at (the policy node then resizes them exactly as the dataset builder did)
     render_size: dict[str, tuple[int, int]] = field(default_factory=dict)
     thumb: str = ""  # the sim hands' thumb model (empty: the rig's default)
+    delay: int = 1  # lockstep: control steps from an observation to its chunk's use
+    delay_samples: list[int] = field(default_factory=list)  # lockstep: delays drawn per chunk
+    sampler: str = ""  # the server's sampler and step count (empty, 0: the checkpoint's)
+    inference_steps: int = 0
 
 
 # --- seeds ------------------------------------------------------------------------------------
@@ -129,6 +134,8 @@ class DeployGraph:
         self.policy: dict[str, str] = {}
         self.server: dict[str, str] = {}
         self.recorder: Any = None
+        self.round_trips: list[float] = []  # every chunk's round trip the status reported
+        self._trips_seen = 0
 
     def specs(self) -> list[roles.NodeSpec]:
         p = self.plan
@@ -137,7 +144,9 @@ class DeployGraph:
                                  checkpoint=self.checkpoint, server=p.server,
                                  aggregate=self.aggregate, device=p.device,
                                  record=bool(p.record), output_dir=p.record or "data/bags",
-                                 clock="lockstep" if p.clock == "lockstep" else "real_time")
+                                 clock="lockstep" if p.clock == "lockstep" else "real_time",
+                                 latency_steps=p.delay, latency_samples=tuple(p.delay_samples),
+                                 sampler=p.sampler, inference_steps=p.inference_steps)
         return roles.build("deploy", opts)
 
     def _camera_params(self) -> dict[str, Any]:
@@ -169,9 +178,9 @@ class DeployGraph:
                 log = open(self.log_dir / f"{spec.name}.log", "w")  # noqa: SIM115
                 self.logs.append(log)
                 extra = self._camera_params() if spec.name == "sim_bridge" else None
-                self.procs.append((spec.name, popen_held(
-                    spec.program(sys.executable, extra=extra), env=env, stdout=log,
-                    stderr=subprocess.STDOUT)))
+                popen_held(spec.program(sys.executable, extra=extra),
+                           keep=lambda p, name=spec.name: self.procs.append((name, p)),
+                           env=env, stdout=log, stderr=subprocess.STDOUT)
             self._owns_graph = not graph.ok()
             if self._owns_graph:
                 graph.init(args=[])
@@ -204,6 +213,11 @@ class DeployGraph:
 
     def _on_policy(self, msg: Any) -> None:
         self.policy = {kv.key: kv.value for kv in msg.values}
+        total = _int(self.policy, "round_trips_total")
+        recent = [float(x) for x in self.policy.get("round_trips_recent", "").split(",") if x]
+        new = min(max(total - self._trips_seen, 0), len(recent))
+        self.round_trips += recent[len(recent) - new:] if new else []
+        self._trips_seen = total
 
     def _on_server(self, msg: Any) -> None:
         self.server = {kv.key: kv.value for kv in msg.values}
@@ -243,6 +257,7 @@ class DeployGraph:
         t = Trial(self.checkpoint, self.aggregate, seed)
         t0 = time.monotonic()
         before = dict(self.policy)
+        trips_before = len(self.round_trips)
         episode = int(self.status.episode)
         msg = self.SimReset()
         msg.task, msg.seed, msg.init = self.plan.task, int(seed), self.plan.init
@@ -285,6 +300,7 @@ class DeployGraph:
             setattr(t, key, _int(after, key) - _int(before, key))
         t.hold_steps = _int(after, "hold_steps") - _int(before, "hold_steps")
         t.latency_s = float(after.get("latency_s", "nan"))
+        t.round_trips_s = [round(r, 4) for r in self.round_trips[trips_before:]]
         return t
 
     def _recorder(self, command: str) -> None:
@@ -376,7 +392,8 @@ def summary_rows(trials: list[Trial]) -> list[dict[str, Any]]:
 
 def table_markdown(plan: EvalPlan, trials: list[Trial], limit: float) -> str:
     seeds = plan.seeds
-    head = (f"{plan.task}, init {plan.init}, clock {plan.clock}, {len(seeds)} trials per row "
+    head = (f"{plan.task}, init {plan.init}, clock {plan.clock}{_delay_text(plan)}, "
+            f"{len(seeds)} trials per row "
             f"(seeds {seeds[0]}..{seeds[-1]}), time limit {limit:g} s"
             + "".join(f", cameras rendered at {h}x{w}" for h, w in set(plan.render_size.values())))
     lines = [head, "", "| checkpoint | aggregate | pickup | success | faults |",
@@ -386,6 +403,38 @@ def table_markdown(plan: EvalPlan, trials: list[Trial], limit: float) -> str:
         lines.append(f"| {Path(r['checkpoint']).name} | {r['aggregate']} | {r['pickup']}/{n} | "
                      f"{r['success']}/{n} | {r['faults']} |")
     return "\n".join(lines) + "\n"
+
+
+def _delay_text(plan: EvalPlan) -> str:
+    if plan.clock != "lockstep":
+        return ""
+    if plan.delay_samples:
+        return f" (delay drawn from {len(plan.delay_samples)} measured round trips)"
+    return f" (delay {plan.delay} step{'s' if plan.delay != 1 else ''})"
+
+
+def load_delay_samples(path: str | Path, rate_hz: float = rig.CONTROL_RATE_HZ) -> list[int]:
+    """Lockstep delays (steps) from a JSON of measured round trips (s): a list of seconds,
+    ``{"round_trips_s": [...]}``, or a real-clock ``trials.json`` (every trial's round trips)."""
+    from hato_policy.control import delay_steps
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"--delay-file {path}: {e}") from e
+    if isinstance(data, dict) and "trials" in data:
+        trips = [r for t in data["trials"] for r in t.get("round_trips_s", [])]
+    elif isinstance(data, dict):
+        trips = data.get("round_trips_s", [])
+    else:
+        trips = data
+    if not isinstance(trips, list) or not trips:
+        raise ValueError(f"--delay-file {path}: no round trips (a list of seconds, "
+                         '{"round_trips_s": [...]} or a trials.json with round_trips_s)')
+    try:
+        return delay_steps([float(r) for r in trips], rate_hz)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"--delay-file {path}: {e}") from e
 
 
 def write_results(plan: EvalPlan, trials: list[Trial], limit: float) -> None:
@@ -458,10 +507,12 @@ def eval_sim(args: argparse.Namespace) -> int:
         union |= set(seeds)
     n_trials = args.trials if args.trials is not None else len(args.seeds or []) or 10
     seeds = choose_seeds(n_trials, union, args.seed_start, args.seeds, args.force)
+    delay, samples = _delay_options(args)
     plan = EvalPlan(list(args.checkpoint), list(args.aggregate), args.task, seeds, args.init,
                     args.clock, args.record or "", args.time_limit or 0.0, args.server,
                     args.device, args.out or f"eval/{args.task}", train, fields, render,
-                    args.thumb or "")
+                    args.thumb or "", delay, samples, args.sampler or "",
+                    args.inference_steps or 0)
     # The deploy graph is the evaluation's own: a ROS domain no other hato graph on this machine
     # holds (collections, demos, tests, another evaluation), so trials never hear each other.
     from hato.collect import claim_domain
@@ -477,6 +528,20 @@ def eval_sim(args: argparse.Namespace) -> int:
     print(f"trials: {Path(plan.out) / 'trials.json'}, plot: {Path(plan.out) / 'results.png'}"
           + (f", bags: {plan.record}" if plan.record else ""))
     return 0
+
+
+def _delay_options(args: argparse.Namespace) -> tuple[int, list[int]]:
+    """--delay / --delay-file: the lockstep clock's modelled inference delay."""
+    delay = 1 if args.delay is None else int(args.delay)
+    if delay < 1:
+        raise ValueError(f"--delay is at least 1 control step, got {delay}")
+    if args.delay is not None and args.delay_file:
+        raise ValueError("--delay and --delay-file exclude each other")
+    samples = load_delay_samples(args.delay_file) if args.delay_file else []
+    if (args.delay is not None or samples) and args.clock != "lockstep":
+        raise ValueError("--delay and --delay-file model the inference time on the lockstep "
+                         "clock (--clock lockstep); the real clock has its own")
+    return delay, samples
 
 
 def register_eval_sim(sub: argparse._SubParsersAction) -> None:
@@ -495,9 +560,21 @@ def register_eval_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clock", choices=CLOCKS, default="real",
                    help="real: the sim runs in real time, so the model's latency costs what it "
                         "would on the rig (default); lockstep: the sim advances only once the "
-                        "policy node answered each tick, each chunk is used one control step "
-                        "after its observation and predictions are seeded by step: "
+                        "policy node answered each tick, each chunk is used --delay control "
+                        "steps after its observation and predictions are seeded by step: "
                         "deterministic, independent of the machine's speed")
+    p.add_argument("--delay", type=int, metavar="STEPS",
+                   help="lockstep: each chunk is used STEPS control steps (at 10 Hz, 100 ms "
+                        "each) after the observation it answers, one observation in flight, as "
+                        "a server that takes that long would (default 1)")
+    p.add_argument("--delay-file", metavar="JSON",
+                   help="lockstep: each chunk's delay drawn from measured round trips: a JSON "
+                        'list of seconds, {"round_trips_s": [...]}, or a real-clock '
+                        "trials.json; seeded by the trial's seed and the step")
+    p.add_argument("--sampler", choices=["ddpm", "ddim"],
+                   help="the server's denoising sampler (default: the checkpoint's)")
+    p.add_argument("--inference-steps", type=int, metavar="N",
+                   help="the server's denoising steps (default: the checkpoint's)")
     p.add_argument("--aggregate", nargs="+", default=["mean"],
                    help="one or more of mean, exp, latest, open_loop, inpaint")
     p.add_argument("--record", metavar="DIR", help="record each trial as a bag in DIR")

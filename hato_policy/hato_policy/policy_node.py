@@ -30,7 +30,7 @@ from hato import graph, lockstep, rig, topics
 from hato.graph import Node, Parameter, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_policy import observation as ob
-from hato_policy.control import EXECUTING, REPEATING, PolicyController
+from hato_policy.control import EXECUTING, REPEATING, LockstepDelay, PolicyController
 from hato_policy.ensemble import MODES
 from hato_policy.inference_server import status_msg, status_values
 from hato_policy.safety import Limits
@@ -73,9 +73,15 @@ class PolicyNode(Node):
         extra = int(p("inpaint_extra_steps", 1, "inpaint: prefix = latency in steps + this"))
         self.lockstep = bool(p("lockstep", False, "answer every tick of the sim bridge's "
                                "lockstep clock (use with use_sim_time)"))
-        self.lockstep_latency = int(p("lockstep_latency_steps", 1, "lockstep: a chunk is used "
-                                      "this many control steps after its observation (the "
-                                      "modelled inference time); the tick waits for it"))
+        latency = int(p("lockstep_latency_steps", 1, "lockstep: a chunk is used this many "
+                        "control steps after its observation (the modelled inference time; "
+                        "one observation in flight, as on the real clock); the tick waits "
+                        "for it"))
+        samples = self.declare_parameter(
+            "lockstep_latency_samples", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+                description="lockstep: instead of lockstep_latency_steps, each chunk's delay "
+                "(steps) drawn from these, by the episode's seed and the step (a measured "
+                "distribution of round trips; empty: the fixed delay)")).value
         limits = Limits(float(p("max_joint_velocity", 1.5, "arm command speed limit (rad/s)")),
                         float(p("max_deviation", 0.5, "largest arm command distance from the "
                                 "measured joints (rad)")),
@@ -85,8 +91,13 @@ class PolicyNode(Node):
             raise ValueError(f"parameter mode must be async or sync, got {self.mode!r}")
         if aggregate not in MODES:
             raise ValueError(f"parameter aggregate must be one of {MODES}, got {aggregate!r}")
-        if self.lockstep_latency < 1:
-            raise ValueError("parameter lockstep_latency_steps must be at least 1")
+        try:
+            self.delay = LockstepDelay(latency, tuple(int(d) for d in samples or ()))
+        except ValueError as e:
+            raise ValueError(f"parameter lockstep_latency_steps/_samples: {e}") from e
+        if not self.lockstep and (latency != 1 or samples):
+            raise ValueError("lockstep_latency_steps and lockstep_latency_samples model a "
+                             "delay on the lockstep clock only (set lockstep:=true)")
         for name, v in (("rate_hz", self.rate_hz), ("command_rate_hz", command_hz)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"parameter {name} must be positive, got {v}")
@@ -121,6 +132,8 @@ class PolicyNode(Node):
         self._deferred: list[tuple[int, np.ndarray]] = []
         self._arrived: set[int] = set()
         self._answer: list[Any] = []
+        self._episode_seed = 0
+        self._in_flight: tuple[int, int] | None = None  # lockstep: (observed step, due step)
 
         qos = graph.topic_qos
         self.pub_obs = self.create_publisher(get_message("hato_msgs/msg/PolicyObservation"),
@@ -263,10 +276,12 @@ class PolicyNode(Node):
             self._images.clear()
             self._raw.clear()
             self._deferred.clear()
+            self._in_flight = None
             self._next_control_ns = None  # the episode's first tick is a control step
             self.get_logger().info(f"new episode {ep} ({msg.task}, seed {msg.seed}): holding "
                                    "until a chunk of it arrives")
         self.episode = ep
+        self._episode_seed = int(msg.seed)
 
     def _refresh(self) -> None:
         """Convert the state messages that arrived since the last step."""
@@ -327,9 +342,10 @@ class PolicyNode(Node):
             self._cmd_prev = self._cmd = self._sent = None
         if self.mode == "async" and self.spec is not None:
             # After the command: assembling and encoding the images must not delay it. Only one
-            # observation in flight (the server would drop it for a newer one anyway), except
-            # in lockstep, where every tick's observation is the one the tick waits on.
-            if self.lockstep or self.core.observation_due(now):
+            # observation in flight (the server would drop it for a newer one anyway); in
+            # lockstep the next one goes once the last one's chunk has been used.
+            due = self._in_flight is None if self.lockstep else self.core.observation_due(now)
+            if due:
                 self._send_observation(now)
         elif self.spec is None and self.mode == "async":
             self._say("no inference server status yet: waiting for the server")
@@ -342,6 +358,10 @@ class PolicyNode(Node):
                         self.get_clock().now().to_msg())
         self.pub_obs.publish(msg)
         self.core.observation_sent(self.core.step, now)
+        if self.lockstep:
+            step = self.core.step
+            d = self.delay.for_observation(self._episode_seed, step - self.core.episode_start)
+            self._in_flight = (step, step + d)
 
     def _predict_here(self, obs: dict[str, np.ndarray], now: float) -> None:
         step = self.core.step + 1  # the step about to be executed
@@ -400,17 +420,9 @@ class PolicyNode(Node):
             return
         period = int(round(1e9 / self.rate_hz))
         if self._next_control_ns is None or t >= self._next_control_ns:
-            step = self.core.step + 1
-            due = step - self.lockstep_latency
-            waited = time.monotonic() - self._tick_wall
-            if (due in self.core._sent and due not in self._arrived
-                    and waited < self.core.server_timeout):
-                return  # on_chunk calls again
             now = t * 1e-9
-            for start, chunk in [c for c in self._deferred if c[0] <= due]:
-                self.core.on_chunk(start, chunk, now)
-            self._deferred = [c for c in self._deferred if c[0] > due]
-            self._arrived = {s for s in self._arrived if s > due - 2 * self.core.horizon}
+            if not self._take_due_chunk(now):
+                return  # on_chunk calls again
             self._next_control_ns = t + period
             self._answered_ns = t
             self.control(now)
@@ -419,6 +431,22 @@ class PolicyNode(Node):
         else:
             self._answered_ns = t
             self.send_command(t * 1e-9)
+
+    def _take_due_chunk(self, now: float) -> bool:
+        """Lockstep: hand the core the chunk due at the step about to run. False while it is
+        still being computed (the tick waits, up to server_timeout wall seconds)."""
+        step = self.core.step + 1
+        if self._in_flight is not None and self._in_flight[1] <= step:
+            observed = self._in_flight[0]
+            waited = time.monotonic() - self._tick_wall
+            if observed not in self._arrived and waited < self.core.server_timeout:
+                return False
+            self._in_flight = None  # answered, or given up on: the next observation may go
+            for start, chunk in [c for c in self._deferred if c[0] <= observed]:
+                self.core.on_chunk(start, chunk, now)
+            self._deferred = [c for c in self._deferred if c[0] > observed]
+            self._arrived = {s for s in self._arrived if s > observed - 2 * self.core.horizon}
+        return True
 
     def period_stats(self) -> dict[str, float]:
         """The control loop's wall-clock period over the last ~30 s: p99 deviation from nominal."""
@@ -438,6 +466,9 @@ class PolicyNode(Node):
                   "box_refused": self.core.guard.box_refused,
                   "last_box_event": self.core.guard.last_box_event,
                   "latency_s": self.core.latency_s,
+                  "round_trips_total": self.core.round_trips_total,
+                  "round_trips_recent": ",".join(f"{r:.4f}" for r in
+                                                 self.core.round_trips_recent),
                   "last_refusal": c.last_refusal, **self.period_stats()}
         level = 0 if self.state in (EXECUTING, REPEATING) else 1
         self.pub_status.publish(status_msg("policy_node", level, self.state, values))

@@ -74,6 +74,12 @@ class RoleOptions:
     server: str = "local"  # local | remote | none (the model in the policy node, synchronous)
     aggregate: str = "mean"
     device: str = "auto"
+    # lockstep only: each chunk used this many control steps after its observation, or a delay
+    # drawn per chunk from latency_samples (steps; a measured distribution)
+    latency_steps: int = 1
+    latency_samples: tuple[int, ...] = ()
+    sampler: str = ""  # the server's denoising sampler (empty: the checkpoint's)
+    inference_steps: int = 0  # the server's denoising steps (0: the checkpoint's)
     view: bool = False  # add the browser viewer
     view_port: int = 9090
     view_grpc_port: int = 9876
@@ -153,19 +159,49 @@ def server_nodes(o: RoleOptions) -> list[NodeSpec]:
     _need_checkpoint(o, "inference-server")
     seeded = {"seed_by_step": True} if clock_of(o) == "lockstep" else {}
     return [NodeSpec("inference_server", "hato_policy.inference_server",
-                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o), **seeded},
-                     stop_grace_s=SERVER_STOP_GRACE_S)]
+                     {"checkpoint": o.checkpoint, "device": o.device, **_time(o), **seeded,
+                      **_sampling(o)}, stop_grace_s=SERVER_STOP_GRACE_S)]
+
+
+def _sampling(o: RoleOptions) -> dict[str, Any]:
+    """The denoising sampler and step count, where they override the checkpoint's."""
+    if o.inference_steps < 0:
+        raise ValueError(f"inference_steps must be >= 0 (0: the checkpoint's), got "
+                         f"{o.inference_steps}")
+    return {**({"sampler": o.sampler} if o.sampler else {}),
+            **({"inference_steps": o.inference_steps} if o.inference_steps else {})}
+
+
+def _latency(o: RoleOptions) -> dict[str, Any]:
+    """The modelled inference delay of the lockstep clock (refused on any other clock)."""
+    if o.latency_steps == 1 and not o.latency_samples:
+        return {}
+    if clock_of(o) != "lockstep":
+        raise ValueError("a modelled inference delay (latency steps or samples) needs the "
+                         f"lockstep clock; this role runs on {clock_of(o)}")
+    if o.latency_steps < 1 or any(d < 1 for d in o.latency_samples):
+        raise ValueError("lockstep delays are at least 1 control step, got "
+                         f"{o.latency_steps} / {list(o.latency_samples)}")
+    if o.latency_samples:
+        return {"lockstep_latency_samples": [int(d) for d in o.latency_samples]}
+    return {"lockstep_latency_steps": int(o.latency_steps)}
 
 
 def policy_nodes(o: RoleOptions) -> list[NodeSpec]:
     """The robot side of a deployed policy; with server 'none' the model runs in it."""
     if o.server not in SERVERS:
         raise ValueError(f"server must be one of {SERVERS}, got {o.server!r}")
-    params: dict[str, Any] = {"aggregate": o.aggregate, **_time(o), **_lockstep(o)}
+    params: dict[str, Any] = {"aggregate": o.aggregate, **_time(o), **_lockstep(o),
+                              **_latency(o)}
     if o.server == "none":
         _need_checkpoint(o, "deploy")
+        if _latency(o):
+            raise ValueError("a modelled lockstep delay needs the inference server (the "
+                             "synchronous policy node answers every step at once)")
         params.update(mode="sync", checkpoint=o.checkpoint, device=o.device)
     return [NodeSpec("policy_node", "hato_policy.policy_node", params)]
+
+
 def viewer_nodes(o: RoleOptions) -> list[NodeSpec]:
     """The browser viewer: its own process, best-effort subscriptions only."""
     return [NodeSpec("viewer", "hato.viewer.viewer_node",

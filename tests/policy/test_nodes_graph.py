@@ -168,7 +168,10 @@ def test_sync_mode_runs_the_model_in_the_policy_node(graph_context):
     assert q1[5] - q0[5] > 0.05
 
 
-def _lockstep_run(steps: int) -> tuple[list[np.ndarray], int]:
+def _lockstep_run(steps: int, uses: list[tuple[int, int]] | None = None,
+                  **policy_params) -> tuple[list[np.ndarray], int]:
+    """Run the deploy graph on the lockstep clock for ``steps`` control steps; ``uses`` gets
+    (observed step, step it is used at) of every chunk the policy node's core takes."""
     from hato_policy.inference_server import InferenceServer
     from hato_policy.policy_node import PolicyNode
     from hato_sim.sim_bridge import SimBridge
@@ -182,7 +185,16 @@ def _lockstep_run(steps: int) -> tuple[list[np.ndarray], int]:
         Parameter("seed_by_step", value=True), Parameter("nice", value=0)])
     policy = PolicyNode(parameter_overrides=[
         Parameter("lockstep", value=True), Parameter("use_sim_time", value=True),
-        Parameter("aggregate", value="mean")])
+        Parameter("aggregate", value="mean"),
+        *(Parameter(k, value=v) for k, v in policy_params.items())])
+    if uses is not None:
+        take = policy.core.on_chunk
+
+        def on_chunk(start, actions, now):
+            uses.append((start, policy.core.step + 1))
+            return take(start, actions, now)
+
+        policy.core.on_chunk = on_chunk
     actions: list[np.ndarray] = []
     sim.create_subscription(get_message("std_msgs/msg/Float64MultiArray"), topics.POLICY_ACTION,
                             lambda m: actions.append(np.array(m.data)), 50)
@@ -208,6 +220,28 @@ def test_lockstep_deploy_is_deterministic(graph_context):
     moving = np.abs(np.diff(np.array(a)[:, SL["left_arm"].start + 5])).max()
     assert moving > 0.01  # the policy moved the wrist
     np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+@pytest.mark.parametrize("delay", [1, 3])
+def test_the_delayed_lockstep_clock_uses_each_chunk_exactly_d_steps_late(graph_context, delay):
+    uses: list[tuple[int, int]] = []
+    actions, _ = _lockstep_run(24, uses, lockstep_latency_steps=delay)
+    assert len(actions) == 24 and len(uses) >= 24 // delay - 2, uses
+    assert {used - start for start, used in uses} == {delay}, uses
+    starts = [start for start, _ in uses]
+    # one observation in flight: the next goes at the step its predecessor's chunk is used
+    assert set(np.diff(starts)) == {delay}, starts
+
+
+def test_sampled_lockstep_delays_come_from_the_samples_and_repeat(graph_context):
+    runs = []
+    for _ in range(2):
+        uses: list[tuple[int, int]] = []
+        _lockstep_run(30, uses, lockstep_latency_samples=[2, 4])
+        runs.append(uses)
+    delays = [used - start for start, used in runs[0]]
+    assert set(delays) == {2, 4}, delays  # both drawn, nothing else
+    assert runs[0] == runs[1]  # seeded by the episode's seed and the step
 
 
 class LoweringRunner(DriftRunner):
