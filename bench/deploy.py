@@ -136,8 +136,8 @@ def jitter(ckpt: Path | None, rate_hz: float, seconds: float, fields: list[str],
                 extra = {"nice": server_nice}
             if spec.name == "policy_node":
                 extra = {"rate_hz": float(rate_hz)}
-            procs.append(popen_held(spec.program(sys.executable, extra=extra),
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            popen_held(spec.program(sys.executable, extra=extra), keep=procs.append,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         node = graph.Node(f"bench_deploy_{os.getpid()}")
         got: dict = {}
         node.create_subscription(get_message("diagnostic_msgs/msg/DiagnosticStatus"),

@@ -82,7 +82,7 @@ def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: f
             if log_dir:
                 out = open(os.path.join(log_dir, f"{name}.log"), "w")  # noqa: SIM115
                 logs.append(out)
-            procs.append(popen_held(cmd, env=env, stdout=out, stderr=subprocess.STDOUT))
+            popen_held(cmd, keep=procs.append, env=env, stdout=out, stderr=subprocess.STDOUT)
         if started_here:
             graph.init(args=[])
         node = graph.Node(f"teleop_episode_watch_{os.getpid()}")

@@ -7,7 +7,8 @@ purpose: CPython (3.11) remembers a KeyboardInterrupt itself that left code run 
 when it was caught, and then ends the process with SIGINT: exit status -2 and no traceback.
 A launcher starts node programs inside :func:`stop_signals_held` and through
 :mod:`hato.node_program`, so a stop sent while the child's interpreter starts (before any handler
-exists) waits for the handlers, which are installed before the node's imports.
+exists) waits for the handlers, which are installed before the node's imports; and it records
+each process before the held stop is let through (:func:`popen_held`'s ``keep``).
 """
 
 from __future__ import annotations
@@ -49,11 +50,19 @@ def stop_signals_held() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def popen_held(cmd: list[str], **kwargs: object) -> subprocess.Popen:
+def popen_held(cmd: list[str], keep: Callable[[subprocess.Popen], object] | None = None,
+               **kwargs: object) -> subprocess.Popen:
     """Start a node program (:meth:`hato.roles.NodeSpec.program`) with the stop signals held, so a
-    stop that arrives while it starts waits for its handlers instead of killing it."""
+    stop that arrives while it starts waits for its handlers instead of killing it.
+
+    ``keep(process)`` runs while they are still held: a stop sent to this launcher meanwhile is
+    raised only after the launcher has recorded the new process, so it stops that one too (raised
+    between the start and the caller's assignment, it would leave the process running, unknown)."""
     with stop_signals_held():
-        return subprocess.Popen(cmd, **kwargs)
+        proc = subprocess.Popen(cmd, **kwargs)
+        if keep is not None:
+            keep(proc)
+        return proc
 
 
 def node_took_over() -> bool:

@@ -326,6 +326,32 @@ def test_a_launched_node_program_stops_cleanly_at_once(graph_domain):
     assert [c for c, _ in codes] == [0, 0, 0], codes
 
 
+def test_a_stop_during_a_start_is_raised_only_once_the_launcher_has_the_process(monkeypatch):
+    """A SIGTERM that reaches a launcher while it starts a node is held back until ``keep`` has
+    recorded the process, so the launcher's stop finds it (raised before the caller's assignment,
+    it left a node running that no one knew of: a quest_reader outlived ``hato collect``)."""
+    from hato import stop_signals
+
+    started: list[object] = []
+
+    class SignalledStart:  # a Popen during whose start the launcher is told to stop
+        def __init__(self, cmd, **kwargs) -> None:
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+            started.append(self)
+
+    monkeypatch.setattr(stop_signals.subprocess, "Popen", SignalledStart)
+    old = {s: signal.getsignal(s) for s in stop_signals.STOP_SIGNALS}
+    kept: list[object] = []
+    try:
+        stop_signals.install_stop_handlers()
+        with pytest.raises(stop_signals.Terminated):
+            stop_signals.popen_held(["node"], keep=kept.append)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    assert len(started) == 1 and kept == started
+
+
 def test_the_graph_episode_starts_its_nodes_as_node_programs():
     from hato_teleop.graph_episode import node_commands
 

@@ -53,7 +53,7 @@ class Supervisor:
 
     def _start(self, spec: roles.NodeSpec) -> None:
         cmd = spec.program(sys.executable, self.args.params_file) + _extra_ros_args(self.args)
-        self.procs[spec.name] = popen_held(cmd, env=os.environ.copy())
+        popen_held(cmd, keep=lambda p: self.procs.__setitem__(spec.name, p), env=os.environ.copy())
 
     def start(self) -> None:
         for spec in self.specs:
