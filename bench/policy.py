@@ -5,11 +5,17 @@
 - data-loader samples/s alone: the cpu-small DataLoader (its configured workers) reading and
   resizing 240x320 images of three cameras from a built dataset, to show it is not the
   bottleneck;
-- inference latency of one chunk through PolicyRunner.predict: 15 denoising steps, batch 1,
-  all modalities, three cameras (median).
+- inference latency of one chunk through PolicyRunner.predict, batch 1, all modalities, three
+  cameras (median): the reference path (15 DDPM steps on torch; the paper preset's default)
+  and, for cpu-small, its default path (the preset's sampler and steps on the server's default
+  backend) and that sampler on torch (to separate the two levers), timed in turns on the same observation after the same warm-up;
+- with ``--mse-steps N``: held-out ActionMSE of a cpu-small model (no vision) trained N steps
+  on the synthetic mapped dataset, for each sampler / step count (3 seeds, mean).
 
 Last line: {"train_samples_per_s_small", "train_samples_per_s_paper",
-"loader_samples_per_s_small", "infer_ms_small", "infer_ms_paper"} plus the conditions.
+"loader_samples_per_s_small", "infer_ms_small", "infer_ms_small_sampler_only",
+"infer_ms_small_fast", "fast_path",
+"infer_ms_paper", "action_mse_by_sampling"} plus the conditions.
 """
 
 from __future__ import annotations
@@ -66,26 +72,72 @@ def loader_rate(cfg, data, batches: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def infer_ms(cfg, data, dims: dict, tmp: Path, runs: int) -> float:
+REFERENCE = ("ddpm", 15, "torch")  # today's path: 15 DDPM steps on torch
+# The mapped dataset's images are noise (its actions follow the low-dimensional fields), so the
+# ActionMSE model leaves vision out and trains several times faster.
+MSE_OVERRIDES = ["model.modality=no_vision", "train.eval_every=100000"]
+MSE_SAMPLINGS = [("ddpm", 15), ("ddim", 15), ("ddim", 8), ("ddim", 4), ("ddim", 3), ("ddim", 2)]
+
+
+def runner_for(cfg, data, dims: dict, tmp: Path, backend: str = "torch"):
     from hato_policy.layout import dataset_layout
     from hato_policy.model.policy import DiffusionPolicy
     from hato_policy.runner import PolicyRunner
 
     from hato_policy import checkpoint
 
-    policy = DiffusionPolicy(cfg, dims)
-    path = checkpoint.save(tmp / f"ck-{cfg.preset}", config=cfg, lowdim_dims=dims,
-                           ema_model=policy, normalizer=data.normalizer,
-                           dataset=dataset_layout(cfg, data), step=0)
-    runner = PolicyRunner.from_checkpoint(path)
-    obs = {f: np.asarray(data.arrays[f][0]) for f in runner.obs_fields}
-    runner.warmup()
-    times = []
+    path = tmp / f"ck-{cfg.preset}"
+    if not path.exists():
+        checkpoint.save(path, config=cfg, lowdim_dims=dims, ema_model=DiffusionPolicy(cfg, dims),
+                        normalizer=data.normalizer, dataset=dataset_layout(cfg, data), step=0)
+    return PolicyRunner.from_checkpoint(path, backend=backend)
+
+
+def infer_ms(paths: dict[str, tuple], obs: dict, runs: int) -> dict[str, float]:
+    """Median ms of one chunk per path {name: (runner, sampler, steps)}, timed in turns."""
+    for runner, sampler, steps in paths.values():
+        runner.set_sampling(sampler, steps)
+        runner.warmup()
+        runner.predict(obs, seed=0)
+    times: dict[str, list[float]] = {name: [] for name in paths}
     for i in range(runs):
-        t0 = time.perf_counter()
-        runner.predict(obs, seed=i)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        for name, (runner, sampler, steps) in paths.items():
+            runner.set_sampling(sampler, steps)
+            t0 = time.perf_counter()
+            runner.predict(obs, seed=i)
+            times[name].append(time.perf_counter() - t0)
+    return {name: round(1e3 * statistics.median(t), 1) for name, t in times.items()}
+
+
+def small_inference(cfg, data, dims: dict, tmp: Path, runs: int) -> dict:
+    from hato_policy.serving import DEFAULT_BACKEND
+
+    d = cfg.diffusion
+    ref = runner_for(cfg, data, dims, tmp)
+    fast = runner_for(cfg, data, dims, tmp, DEFAULT_BACKEND)
+    obs = {f: np.asarray(data.arrays[f][0]) for f in ref.obs_fields}
+    fast_sampling = (d.sampler, d.inference_steps)
+    ms = infer_ms({"ref": (ref, *REFERENCE[:2]), "sampler_only": (ref, *fast_sampling),
+                   "fast": (fast, *fast_sampling)}, obs, runs)
+    return {"infer_ms_small": ms["ref"], "infer_ms_small_sampler_only": ms["sampler_only"],
+            "infer_ms_small_fast": ms["fast"],
+            "fast_path": f"{d.sampler} {d.inference_steps} steps, {fast.backend}"}
+
+
+def action_mse_by_sampling(cfg, root: Path, tmp: Path, steps: int) -> dict[str, float]:
+    """Held-out ActionMSE of a briefly trained model per sampler / steps (mean of 3 seeds)."""
+    from hato_policy.train import action_mse, run_training
+
+    run = run_training(cfg, root, tmp / "mse-run", max_steps=steps, progress=False,
+                       log=lambda s: None)
+    policy = run.ema.model.eval()
+    out = {}
+    for sampler, n in MSE_SAMPLINGS:
+        policy.set_sampling(sampler, n)
+        vals = [action_mse(policy, run.eval_batch, run.device, seed=s) for s in range(3)]
+        out[f"{sampler}{n}"] = round(statistics.mean(vals), 4)
+    out["mean_chunk_baseline"] = round(float(run.baseline_mse), 4)
+    return out
 
 
 def main() -> None:
@@ -96,6 +148,8 @@ def main() -> None:
     ap.add_argument("--loader-batches", type=int, default=20)
     ap.add_argument("--infer-runs", type=int, default=20)
     ap.add_argument("--threads", type=int, help="torch threads (default: free cores)")
+    ap.add_argument("--mse-steps", type=int, default=0, help="train cpu-small this many steps "
+                    "and report ActionMSE per sampler (0: skip)")
     ap.add_argument("--presets", default="small,paper", help="which presets to measure "
                     "(the other's fields are null)")
     args = ap.parse_args()
@@ -111,7 +165,9 @@ def main() -> None:
     torch.manual_seed(0)
     out: dict = {f"{k}_{p}": None for p in ("small", "paper")
                  for k in ("train_samples_per_s", "infer_ms")}
-    out["loader_samples_per_s_small"] = None
+    out.update({"loader_samples_per_s_small": None, "infer_ms_small_sampler_only": None,
+                "infer_ms_small_fast": None,
+                "fast_path": None, "action_mse_by_sampling": None})
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         root = synthetic.write_mapped_dataset(tmp / "ds", episodes=8, steps=40,
@@ -127,12 +183,21 @@ def main() -> None:
             if name == "small":
                 out["loader_samples_per_s_small"] = round(
                     loader_rate(cfg, data, args.loader_batches), 1)
-            out[f"infer_ms_{name}"] = round(infer_ms(cfg, data, dims, tmp,
-                                                     args.infer_runs if name == "small"
-                                                     else max(3, args.infer_runs // 4)), 1)
-            print(json.dumps({name: {k: v for k, v in out.items() if k.endswith(name)},
+            if name == "small":
+                out.update(small_inference(cfg, data, dims, tmp, args.infer_runs))
+            else:
+                ref = runner_for(cfg, data, dims, tmp)
+                obs = {f: np.asarray(data.arrays[f][0]) for f in ref.obs_fields}
+                out["infer_ms_paper"] = infer_ms({"ref": (ref, *REFERENCE[:2])}, obs,
+                                                 max(3, args.infer_runs // 4))["ref"]
+            print(json.dumps({name: {k: v for k, v in out.items() if name in k},
                               "load_avg_1min": round(os.getloadavg()[0], 1)}),
                   flush=True)
+        if args.mse_steps:
+            mse_root = synthetic.write_mapped_dataset(tmp / "mse-ds", episodes=24, steps=30,
+                                                      image_size=(64, 80))
+            out["action_mse_by_sampling"] = action_mse_by_sampling(
+                load_config("cpu-small", overrides=MSE_OVERRIDES), mse_root, tmp, args.mse_steps)
     out.update({"device": "cuda" if torch.cuda.is_available() else "cpu",
                 "threads": torch.get_num_threads(), "cores": os.cpu_count(),
                 "load_avg_1min": round(os.getloadavg()[0], 1), "batch": 64})

@@ -22,6 +22,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-diffusers-pip</exec_depend>
   <exec_depend>python3-safetensors-pip</exec_depend>
+  <exec_depend>python3-onnx-pip</exec_depend>
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

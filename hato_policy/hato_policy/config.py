@@ -30,6 +30,12 @@ MODALITIES: dict[str, tuple[tuple[str, ...], tuple[str, ...], bool]] = {
     "wrist_only": (LOWDIM_INPUTS, ("left_wrist", "right_wrist"), False),
     "third_view_only": (LOWDIM_INPUTS, ("head",), False),
 }
+# Denoising samplers: "ddpm" (stochastic, the paper's) or "ddim" (deterministic, eta 0), which
+# keeps a clean-sample model's chunks with a few steps.
+SAMPLERS = ("ddpm", "ddim")
+# Inference backends: torch, ONNX Runtime for the encoder and U-Net on a CPU, or auto (onnx
+# where it works, else torch).
+BACKENDS = ("torch", "onnx", "auto")
 
 
 @dataclass
@@ -94,6 +100,16 @@ class DiffusionConfig:
     # "trailing" starts the 15 inference steps at t=99 (pure noise); diffusers' default
     # "leading" would start at t=84.
     timestep_spacing: str = "trailing"
+    sampler: str = "ddpm"  # one of SAMPLERS; older checkpoints have none and were DDPM
+
+
+def check_sampling(sampler: str, steps: int, train_steps: int) -> None:
+    """A clear error for a sampler or step count the model cannot sample with."""
+    if sampler not in SAMPLERS:
+        raise ValueError(f"diffusion.sampler must be one of {list(SAMPLERS)}, got {sampler!r}")
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= train_steps:
+        raise ValueError(f"diffusion.inference_steps must be an integer in 1..{train_steps} "
+                         f"(the training steps), got {steps!r}")
 
 
 @dataclass
@@ -148,8 +164,9 @@ class PolicyConfig:
             raise ValueError("model.resnet.width and model.resnet.feature_dim must be positive")
         if m.obs_horizon < 1:
             raise ValueError("model.obs_horizon must be >= 1")
-        if not 1 <= d.inference_steps <= d.train_steps:
-            raise ValueError(f"diffusion.inference_steps must be in 1..{d.train_steps}")
+        if d.train_steps < 1:
+            raise ValueError(f"diffusion.train_steps must be positive, got {d.train_steps}")
+        check_sampling(d.sampler, d.inference_steps, d.train_steps)
         if d.prediction_type not in ("epsilon", "sample"):
             raise ValueError("diffusion.prediction_type must be 'epsilon' or 'sample'")
         if t.batch_size < 1 or t.lr <= 0 or t.max_steps < 1 or t.eval_every < 1:

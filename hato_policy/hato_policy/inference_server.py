@@ -6,14 +6,19 @@ Subscribes to /policy/observation and keeps only the newest one (:class:`LatestS
 thread predicts a chunk from it (with the observation's committed prefix when it carries one,
 for inpainting) and publishes it on /policy/action_chunk tagged with the observation's step and
 the inference time. It can run on another host of the same ROS domain (a GPU PC serving the
-robot PC). Its checkpoint, observation spec, rate and latency go to /policy/server_status
-(latched; the policy node reads the spec from it) and to the log.
+robot PC). Its checkpoint, observation spec, sampling (sampler, steps, backend), rate, latency
+and model time per chunk go to /policy/server_status (latched; the policy node reads the spec
+from it) and to the log. ``sampler`` / ``inference_steps`` override the checkpoint's without
+retraining; ``backend`` onnx or auto runs the model on ONNX Runtime, falling back to torch.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import statistics
+import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -23,11 +28,13 @@ from hato.graph import Node, ParameterDescriptor
 from hato.graph.msgs import get_message
 from hato_policy import observation as ob
 from hato_policy.serving import (
+    DEFAULT_BACKEND,
     InferenceWorker,
     LatestSlot,
     RateStats,
     Request,
     action_names,
+    check_options,
     load_runner,
 )
 
@@ -79,10 +86,27 @@ class InferenceServer(Node):
         self.seed_by_step = bool(self.declare_parameter("seed_by_step", False, d(
             description="seed each prediction with its observation's step, so the same "
                         "observations give the same chunks (the lockstep clock)")).value)
+        sampler = str(self.declare_parameter("sampler", "", d(
+            description="denoising sampler: ddpm or ddim (empty: the checkpoint's)")).value)
+        steps = int(self.declare_parameter("inference_steps", 0, d(
+            description="denoising steps, 1..the training steps (0: the checkpoint's)")).value)
+        backend = str(self.declare_parameter("backend", DEFAULT_BACKEND, d(
+            description="model backend: torch, onnx (ONNX Runtime on the CPU; falls back to "
+                        "torch with a warning) or auto (onnx where it works, else torch)")
+        ).value)
         if not (math.isfinite(status_period) and status_period > 0):
             raise ValueError(f"parameter status_period must be positive, got {status_period}")
-        self.runner = (runner if runner is not None
-                       else load_runner(self.checkpoint, device, threads))
+        check_options(sampler, steps, backend)
+        if runner is None:
+            runner = load_runner(self.checkpoint, device, threads, sampler, steps, backend)
+        elif sampler or steps:
+            set_sampling = getattr(runner, "set_sampling", None)
+            if set_sampling is None:
+                raise ValueError("parameters sampler / inference_steps need a runner with "
+                                 "set_sampling")
+            set_sampling(sampler or None, steps or None)
+        self.runner = runner
+        self.chunk_times: deque[float] = deque(maxlen=50)  # seconds of runner.predict alone
         self.spec = ob.ObservationSpec.of(self.runner)
         self.device = str(getattr(self.runner, "device", device))
         self.names = action_names()
@@ -102,10 +126,29 @@ class InferenceServer(Node):
         self.create_timer(status_period, self.publish_status)
         self._last_log = self._now()
         self.publish_status()
+        note = str(getattr(self.runner, "backend_note", ""))
+        if note:
+            self.get_logger().warn(f"backend {backend} not in use ({note}): serving with torch")
         self.get_logger().info(
             f"serving {self.checkpoint or 'an in-process runner'} on {self.device}: fields "
             f"{list(self.spec.fields)}, images {self.spec.image_size}, horizon "
-            f"{self.runner.horizon}")
+            f"{self.runner.horizon}, {self._sampling_text()}")
+
+    def sampling(self) -> dict[str, Any]:
+        """Sampler, steps and backend in use ("" / 0 for a runner that does not say)."""
+        s = dict(getattr(self.runner, "sampling", None) or {})
+        return {"sampler": str(s.get("sampler", "")),
+                "inference_steps": int(s.get("inference_steps", 0)),
+                "backend": str(getattr(self.runner, "backend", "torch"))}
+
+    def _sampling_text(self) -> str:
+        s = self.sampling()
+        return f"{s['sampler'] or '?'} {s['inference_steps'] or '?'} steps on {s['backend']}"
+
+    def chunk_ms(self) -> float:
+        """Median model time of the last chunks (nan before the first)."""
+        times = list(self.chunk_times)
+        return 1e3 * statistics.median(times) if times else float("nan")
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -118,7 +161,9 @@ class InferenceServer(Node):
         if prefix is not None and len(prefix) >= self.runner.horizon:
             prefix = prefix[: self.runner.horizon - 1]
         seed = req.step if self.seed_by_step else None
+        t0 = time.perf_counter()
         chunk = np.asarray(self.runner.predict(obs, prefix=prefix, seed=seed), dtype=np.float32)
+        self.chunk_times.append(time.perf_counter() - t0)
         req.prefix_length = 0 if prefix is None else len(prefix)
         return chunk
 
@@ -161,9 +206,11 @@ class InferenceServer(Node):
             "latency_p95_s": s["latency_p95_s"], "chunks": int(s["chunks"]),
             "observations": self.slot.received, "superseded": self.slot.replaced,
             "rejected": self.rejected, "last_error": self.last_error,
+            **self.sampling(), "chunk_ms": self.chunk_ms(),
         }
-        text = (f"{s['rate_hz']:.2f} chunks/s, latency {s['latency_mean_s'] * 1e3:.0f} ms"
-                if s["chunks"] else "waiting for observations")
+        text = (f"{s['rate_hz']:.2f} chunks/s, latency {s['latency_mean_s'] * 1e3:.0f} ms "
+                f"({self._sampling_text()}, {self.chunk_ms():.1f} ms a chunk)"
+                if s["chunks"] else f"waiting for observations ({self._sampling_text()})")
         self.pub_status.publish(status_msg("inference_server", 0, text, values))
 
     def close(self) -> None:

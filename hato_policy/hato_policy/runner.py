@@ -3,12 +3,15 @@
 ``PolicyRunner.from_checkpoint(dir)`` loads the EMA weights, config and statistics. ``predict``
 checks every field (a missing, misshaped or non-finite one is a ValueError naming it),
 normalises, resizes images to the network size (the model centre-crops them), samples with the
-15 DDPM steps and returns denormalised actions. A committed prefix is kept by replacement
-inpainting, so a new chunk continues the one being executed.
+checkpoint's sampler and steps (or those given to ``set_sampling``) and returns denormalised
+actions. A committed prefix is kept by replacement inpainting, so a new chunk continues the one
+being executed. ``backend`` "onnx" (or "auto") runs the encoder and U-Net on ONNX Runtime
+(:mod:`hato_policy.fast_inference`) on a CPU, falling back to torch with a logged reason.
 """
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +19,9 @@ import torch
 
 from hato.data.dataset import resize_image
 from hato_policy import checkpoint
+from hato_policy.config import BACKENDS
+
+log = logging.getLogger(__name__)
 
 
 def pick_device(device: str = "auto") -> torch.device:
@@ -25,7 +31,10 @@ def pick_device(device: str = "auto") -> torch.device:
 
 
 class PolicyRunner:
-    def __init__(self, ckpt: checkpoint.Checkpoint, device: str = "auto") -> None:
+    def __init__(self, ckpt: checkpoint.Checkpoint, device: str = "auto",
+                 backend: str = "torch") -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
         self.checkpoint = ckpt
         self.config = ckpt.config
         self.device = pick_device(device)
@@ -43,10 +52,45 @@ class PolicyRunner:
         # camera -> [H, W] the training images were recorded at (empty for older checkpoints)
         self.source_image_size: dict[str, list[int]] = dict(layout.get("source_image_size") or {})
         self._shapes = {f: tuple(layout["fields"][f]) for f in self.obs_fields}
+        self.requested_backend = backend
+        self.backend = "torch"  # the one in use; onnx once ONNX Runtime is set up
+        self.backend_note = ""  # why a requested onnx backend is not in use
+        self._onnx = None
+        if backend != "torch":
+            self._start_onnx()
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "auto") -> PolicyRunner:
-        return cls(checkpoint.load(path), device)
+    def from_checkpoint(cls, path: str | Path, device: str = "auto", backend: str = "torch",
+                        sampler: str | None = None, steps: int | None = None) -> PolicyRunner:
+        runner = cls(checkpoint.load(path), device, backend)
+        if sampler or steps:
+            runner.set_sampling(sampler or None, steps or None)
+        return runner
+
+    @property
+    def sampling(self) -> dict[str, object]:
+        """The sampler and step count predictions use now."""
+        return {"sampler": self.policy.sampler, "inference_steps": self.policy.inference_steps}
+
+    def set_sampling(self, sampler: str | None = None, steps: int | None = None) -> None:
+        """Sample with another sampler and/or step count (None: keep it); no retraining."""
+        self.policy.set_sampling(sampler, steps)
+
+    def _start_onnx(self) -> None:
+        """ONNX Runtime for a CPU policy; otherwise torch, saying why unless auto chose it."""
+        from hato_policy.fast_inference import OnnxPolicy, OnnxUnavailable
+
+        if self.device.type != "cpu":
+            if self.requested_backend == "onnx":
+                self.backend_note = f"the ONNX backend is for the CPU, not {self.device}"
+                log.warning("backend onnx: %s; using torch", self.backend_note)
+            return
+        try:
+            self._onnx = OnnxPolicy(self.policy, self._obs_tensors(self._check_observation()))
+            self.backend = "onnx"
+        except OnnxUnavailable as e:
+            self.backend_note = str(e)
+            log.warning("backend %s: %s; using torch", self.requested_backend, e)
 
     def _obs_tensors(self, obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         out = {}
@@ -98,7 +142,8 @@ class PolicyRunner:
         if seed is not None:
             gen = torch.Generator(device=self.device).manual_seed(int(seed))
         with torch.inference_mode():
-            norm = self.policy.sample(tensors, pre, generator=gen)[0].double().cpu().numpy()
+            model = self._onnx if self._onnx is not None else self.policy
+            norm = model.sample(tensors, pre, generator=gen)[0].double().cpu().numpy()
         actions = self.normalizer.unnormalize("action", norm).astype(np.float32)
         if pre is not None:
             actions[: pre.shape[1]] = np.asarray(prefix, dtype=np.float32)
@@ -112,6 +157,15 @@ class PolicyRunner:
                 np.uint16 if f.startswith("depth_") else np.float32)
             out[f] = np.zeros(self._shapes[f], dtype=dtype)
         return out
+
+    def _check_observation(self) -> dict[str, np.ndarray]:
+        """Zeros with noise images: an input that exercises every camera's weights."""
+        rng = np.random.default_rng(0)
+        obs = self.zero_observation()
+        for f, x in obs.items():
+            if f.startswith("rgb_"):
+                obs[f] = rng.integers(0, 256, size=x.shape, dtype=np.uint8)
+        return obs
 
     def warmup(self) -> None:
         self.predict(self.zero_observation(), seed=0)

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from hato_policy.config import BACKENDS, SAMPLERS
+
 
 @dataclass
 class Request:
@@ -146,18 +148,39 @@ def inference_threads(requested: int = 0) -> int:
     return requested or max(1, (os.cpu_count() or 2) // 2)
 
 
-def load_runner(checkpoint: str, device: str = "auto", threads: int = 0) -> Any:
+DEFAULT_BACKEND = "auto"  # ONNX Runtime where it works: about 3x faster a chunk on a CPU
+
+
+def check_options(sampler: str, inference_steps: int, backend: str) -> None:
+    """The server's sampling parameters, checked before a model loads ("" / 0: the
+    checkpoint's; the step count's upper bound is the checkpoint's training steps)."""
+    if sampler and sampler not in SAMPLERS:
+        raise ValueError(f"parameter sampler must be one of {list(SAMPLERS)} or empty (the "
+                         f"checkpoint's), got {sampler!r}")
+    if inference_steps < 0:
+        raise ValueError(f"parameter inference_steps must be >= 0 (0: the checkpoint's), got "
+                         f"{inference_steps}")
+    if backend not in BACKENDS:
+        raise ValueError(f"parameter backend must be one of {list(BACKENDS)}, got {backend!r}")
+
+
+def load_runner(checkpoint: str, device: str = "auto", threads: int = 0, sampler: str = "",
+                inference_steps: int = 0, backend: str = "torch") -> Any:
     """A warmed-up :class:`hato_policy.runner.PolicyRunner` (imported here so that nodes which
-    never load a model never import torch), with ``inference_threads(threads)`` torch threads."""
+    never load a model never import torch), with ``inference_threads(threads)`` torch threads,
+    sampling with ``sampler`` / ``inference_steps`` ("" / 0: the checkpoint's) on ``backend``."""
     if not checkpoint:
         raise ValueError("parameter checkpoint is empty: give a checkpoint directory")
+    check_options(sampler, inference_steps, backend)
     import torch
 
     from hato_policy.runner import PolicyRunner
 
     torch.set_num_threads(inference_threads(threads))
 
-    runner = PolicyRunner.from_checkpoint(checkpoint, device=device)
+    runner = PolicyRunner.from_checkpoint(checkpoint, device=device, backend=backend,
+                                          sampler=sampler or None,
+                                          steps=inference_steps or None)
     runner.warmup()
     return runner
 

@@ -89,13 +89,16 @@ def test_groupnorm_replaces_every_batchnorm_in_the_paper_model():
         11.69e6, rel=0.01)  # the published ResNet-18 size (GroupNorm has BatchNorm's params)
 
 
-def test_scheduler_has_100_training_and_15_inference_steps():
-    for preset in ("paper", "cpu-small"):
+def test_schedulers_have_100_training_steps_and_each_presets_sampling():
+    """The paper's 15 DDPM steps; cpu-small's 4 DDIM steps (a clean-sample model). Both start
+    from pure noise at t = 99."""
+    for preset, kind, steps in (("paper", "DDPMScheduler", 15), ("cpu-small", "DDIMScheduler", 4)):
         policy = DiffusionPolicy(tiny_config(preset=preset), DIMS)
         assert policy.noise_scheduler.config.num_train_timesteps == 100
         assert policy.noise_scheduler.config.beta_schedule == "squaredcos_cap_v2"
+        assert type(policy.sample_scheduler).__name__ == kind
         ts = policy.sample_scheduler.timesteps.tolist()
-        assert len(ts) == 15 and ts[0] == 99 and ts == sorted(ts, reverse=True)
+        assert len(ts) == steps and ts[0] == 99 and ts == sorted(ts, reverse=True)
     assert load_config("paper").diffusion.prediction_type == "epsilon"
 
 

@@ -88,9 +88,10 @@ def test_inpainting_keeps_the_committed_prefix(tiny_checkpoint, d):
     np.testing.assert_array_equal(r.predict(obs, prefix=prefix[:0], seed=3), free)
 
 
-def test_inpainting_noises_the_prefix_at_every_step(tiny_checkpoint, monkeypatch):
+@pytest.mark.parametrize("sampler, steps", [("ddpm", 15), ("ddim", 4)])
+def test_inpainting_noises_the_prefix_at_every_step(tiny_checkpoint, monkeypatch, sampler, steps):
     """At each denoising step the model sees the prefix noised to that step's level."""
-    r = PolicyRunner.from_checkpoint(tiny_checkpoint)
+    r = PolicyRunner.from_checkpoint(tiny_checkpoint, sampler=sampler, steps=steps)
     seen = []
     unet_forward = r.policy.unet.forward
 
@@ -108,7 +109,7 @@ def test_inpainting_noises_the_prefix_at_every_step(tiny_checkpoint, monkeypatch
     abar = sched.alphas_cumprod[sched.timesteps]
     expected = (1 - abar).sqrt().numpy()  # noise scale at each step
     np.testing.assert_allclose(errs, expected, rtol=0.5, atol=0.02)
-    assert errs[0] > 0.8 and errs[-1] < 0.2
+    assert errs[0] > 0.8 and errs[-1] < 0.5  # last: t = 6 (DDPM 15) or t = 24 (DDIM 4)
 
 
 def test_predict_rejects_bad_observations(tiny_checkpoint):

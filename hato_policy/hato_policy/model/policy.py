@@ -1,22 +1,24 @@
-"""The visuotactile diffusion policy: observation encoder + conditional U-Net + DDPM.
+"""The visuotactile diffusion policy: observation encoder + conditional U-Net + DDPM / DDIM.
 
 Everything here is in normalised units (actions in [-1, 1], low-dimensional observations
 normalised, images raw); :mod:`hato_policy.runner` converts from and to real units.
 ``forward(batch)`` is the training loss (epsilon prediction, MSE), so DistributedDataParallel
 wraps the policy directly; ``sample`` draws an action chunk, optionally continuing a committed
-prefix by replacement inpainting.
+prefix by replacement inpainting. The sampler and its step count are inference settings:
+``set_sampling`` changes them on a trained model (DDIM with a few steps instead of 15 DDPM steps
+is the fast path for a clean-sample model).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import torch
 import torch.nn.functional as F
-from diffusers import DDPMScheduler
+from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
-from hato_policy.config import PolicyConfig
+from hato_policy.config import PolicyConfig, check_sampling
 from hato_policy.model.encoders import ObservationEncoder
 from hato_policy.model.unet1d import ConditionalUnet1D
 
@@ -26,6 +28,22 @@ def make_scheduler(cfg: PolicyConfig) -> DDPMScheduler:
     return DDPMScheduler(num_train_timesteps=d.train_steps, beta_schedule=d.beta_schedule,
                          variance_type="fixed_small", clip_sample=d.clip_sample,
                          prediction_type=d.prediction_type, timestep_spacing=d.timestep_spacing)
+
+
+def make_sample_scheduler(cfg: PolicyConfig, sampler: str, steps: int
+                          ) -> DDPMScheduler | DDIMScheduler:
+    """The inference scheduler with its timesteps set; DDIM shares the training noise schedule
+    (and its final step lands on the clean sample: alpha_cumprod 1 past t = 0)."""
+    d = cfg.diffusion
+    check_sampling(sampler, steps, d.train_steps)
+    if sampler == "ddpm":
+        sched = make_scheduler(cfg)
+    else:
+        sched = DDIMScheduler(num_train_timesteps=d.train_steps, beta_schedule=d.beta_schedule,
+                              clip_sample=d.clip_sample, prediction_type=d.prediction_type,
+                              timestep_spacing=d.timestep_spacing, set_alpha_to_one=True)
+    sched.set_timesteps(steps)
+    return sched
 
 
 class DiffusionPolicy(nn.Module):
@@ -44,8 +62,15 @@ class DiffusionPolicy(nn.Module):
             m.action_dim, self.encoder.feature_dim * m.obs_horizon, m.unet.dims,
             m.unet.kernel_size, m.unet.n_groups, m.unet.step_embed_dim)
         self.noise_scheduler = make_scheduler(cfg)
-        self.sample_scheduler = make_scheduler(cfg)
-        self.sample_scheduler.set_timesteps(cfg.diffusion.inference_steps)
+        self.set_sampling(cfg.diffusion.sampler, cfg.diffusion.inference_steps)
+
+    def set_sampling(self, sampler: str | None = None, steps: int | None = None) -> None:
+        """Sample with ``sampler`` ("ddpm" | "ddim") and ``steps`` denoising steps from now on
+        (None keeps the current one); the weights are untouched, so no retraining."""
+        sampler = getattr(self, "sampler", None) if sampler is None else sampler
+        steps = getattr(self, "inference_steps", None) if steps is None else steps
+        self.sample_scheduler = make_sample_scheduler(self.cfg, str(sampler), steps)
+        self.sampler, self.inference_steps = str(sampler), int(steps)
 
     def forward(self, batch: Mapping[str, object]) -> torch.Tensor:
         """batch: {"obs": {field: (B, To, ...)}, "action": (B, T, A)} -> scalar loss"""
@@ -65,10 +90,22 @@ class DiffusionPolicy(nn.Module):
                generator: torch.Generator | None = None) -> torch.Tensor:
         """obs: {field: (B, To, ...)}, prefix: (B, d, A) normalised -> (B, T, A) normalised.
 
+        The observation is encoded once; every denoising step reuses its features.
+        """
+        return self.denoise(self.encoder(obs), prefix, generator)
+
+    @torch.no_grad()
+    def denoise(self, cond: torch.Tensor, prefix: torch.Tensor | None = None,
+                generator: torch.Generator | None = None,
+                net: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor] | None
+                = None) -> torch.Tensor:
+        """cond: (B, cond_dim) encoded observations -> (B, T, A) normalised; ``net`` stands in
+        for the U-Net (another backend of the same weights).
+
         With a prefix, before every denoising step the first d actions are overwritten with the
         prefix noised to that step's level, and after the last step with the prefix itself.
         """
-        cond = self.encoder(obs)
+        net = self.unet if net is None else net
         b = cond.shape[0]
         shape = (b, self.horizon, self.action_dim)
         x = torch.randn(shape, generator=generator, device=cond.device, dtype=cond.dtype)
@@ -84,7 +121,7 @@ class DiffusionPolicy(nn.Module):
                                   dtype=x.dtype)
                 x[:, :d] = sched.add_noise(prefix, eps, t.reshape(1))
             tt = torch.full((b,), int(t), device=x.device, dtype=torch.long)
-            out = self.unet(x, tt, cond)
+            out = net(x, tt, cond)
             x = sched.step(out, t, x, generator=generator).prev_sample
         if d:
             x[:, :d] = prefix

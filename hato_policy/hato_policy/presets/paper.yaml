@@ -17,6 +17,7 @@ diffusion:
   prediction_type: epsilon
   clip_sample: true
   timestep_spacing: trailing
+  sampler: ddpm  # the paper's; an epsilon model needs its steps
 train:
   batch_size: 128
   lr: 1.0e-4
