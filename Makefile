@@ -25,13 +25,15 @@ $(STAMP): pyproject.toml scripts/install_system_deps.sh
 	$(PY) -m pip install --quiet -e '.[dev]'
 	@touch $(STAMP)
 
-# make demo [TASK=block_stacking] [FULL=1]: demonstrate, learn, deploy, evaluate (hato demo --help)
+# make demo [TASK=block_stacking] [FULL=1] [RESUME=1|RESUME=<run-id>]: demonstrate, learn,
+# deploy, evaluate, each run in data/demo/<task>/<run-id>/; RESUME=1 continues the latest run,
+# skipping its finished stages (hato demo --help)
 TASK ?= slippery_handover
 demo: $(STAMP)
-	$(VENV)/bin/hato demo --task $(TASK) $(if $(FULL),--full,)
+	$(VENV)/bin/hato demo --task $(TASK)$(if $(FULL), --full,)$(if $(filter 1,$(RESUME)), --resume,$(if $(RESUME), --resume $(RESUME),))
 
 test: $(STAMP)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q --durations=15 tests
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src hato_teleop hato_drivers hato_policy hato_sim tests bench

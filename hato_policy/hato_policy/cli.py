@@ -23,6 +23,9 @@ Train the visuotactile diffusion policy on a dataset built by `hato dataset buil
 Shows a progress bar (loss, samples/s, ETA), evaluates held-out ActionMSE every
 train.eval_every steps, and writes OUT/checkpoint (safetensors + config.json + stats.json),
 OUT/history.json, OUT/curves.png and OUT/config.yaml. CPU by default here, CUDA where present.
+Length: --max-steps N trains N steps whatever the machine's speed (--cap-minutes M adds a
+wall-clock cap that warns when it cuts them short); --max-minutes M fits the schedule to M
+minutes instead, so a slower machine trains fewer steps.
 --nproc N trains with N DistributedDataParallel processes through torchrun (gloo on CPU,
 NCCL on CUDA); for several machines run torchrun yourself:
   torchrun --nnodes 2 --nproc_per_node 8 --rdzv_backend c10d --rdzv_endpoint HOST:29400 \\
@@ -48,6 +51,12 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    "(the cosine schedule is fitted to it)")
     p.add_argument("--max-steps", type=int, help="total optimiser steps (default "
                    "train.max_steps)")
+    p.add_argument("--cap-minutes", type=float, metavar="M",
+                   help="a wall-clock cap: train the planned steps (--max-steps), but stop "
+                   "cleanly after M minutes if they are not done by then. Unlike --max-minutes "
+                   "the cosine schedule keeps its planned end, so the result does not depend "
+                   "on the machine's speed; a run the cap cut short prints a WARNING and "
+                   "records cap_reached, step and planned_steps in its summary")
     p.add_argument("--resume", type=Path, help="continue a run from its checkpoint (run "
                    "directory or checkpoint directory); model and dataset must match")
     p.add_argument("--subset", type=int, help="train on the nested subset of this many "
@@ -77,6 +86,9 @@ def default_out(dataset: Path, modality: str) -> Path:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    cap = getattr(args, "cap_minutes", None)
+    if cap is not None and not cap > 0:
+        raise ValueError(f"--cap-minutes must be a positive number of minutes, got {cap:g}")
     if args.nproc > 1 and "WORLD_SIZE" not in os.environ:
         return _launch_torchrun(args)
     from hato_policy.train import train
@@ -93,7 +105,7 @@ def run_train(args: argparse.Namespace) -> int:
     path = train(config, args.dataset, out, max_steps=args.max_steps,
                  max_minutes=args.max_minutes, progress=not args.no_progress,
                  resume=args.resume, subset=args.subset, device=args.device,
-                 threads=args.threads)
+                 threads=args.threads, cap_minutes=cap)
     if int(os.environ.get("RANK", "0")) == 0:
         meta = json.loads((path / "config.json").read_text())
         print(json.dumps({"checkpoint": str(path), **meta["metrics"]}))

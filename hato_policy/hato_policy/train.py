@@ -241,6 +241,8 @@ class Run:
         self.optimizer = torch.optim.AdamW(self.policy.parameters(), lr=t.lr,
                                            betas=tuple(t.betas), weight_decay=t.weight_decay)
         self.step = 0
+        self.planned_steps: int | None = None  # the run's step count as asked for
+        self.cap_reached = False  # the wall-clock cap stopped it before planned_steps
         self.history: dict[str, list] = {"step": [], "loss": [], "eval_step": [],
                                          "action_mse": [], "samples_per_s": []}
         if resume is not None:
@@ -312,7 +314,8 @@ class Run:
 
     def save(self) -> Path:
         metrics = {"action_mse": (self.history["action_mse"] or [None])[-1],
-                   "baseline_mean_mse": self.baseline_mse, "step": self.step}
+                   "baseline_mean_mse": self.baseline_mse, "step": self.step,
+                   "planned_steps": self.planned_steps, "cap_reached": self.cap_reached}
         state = {"step": self.step, "ema_step": self.ema.step, "history": self.history}
         path = checkpoint.save(self.out / "checkpoint", config=self.config, lowdim_dims=self.dims,
                                ema_model=self.ema.model, normalizer=self.normalizer,
@@ -327,24 +330,28 @@ class Run:
 def train(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
           max_steps: int | None = None, max_minutes: float | None = None, progress: bool = True,
           resume: Path | str | None = None, subset: int | None = None, device: str = "auto",
-          log: Callable[[str], None] | None = None, threads: int | None = None) -> Path:
+          log: Callable[[str], None] | None = None, threads: int | None = None,
+          cap_minutes: float | None = None) -> Path:
     """Train and return the checkpoint directory (``out_dir/checkpoint``).
 
     ``max_steps`` (total, counting resumed steps) and ``max_minutes`` bound the run; the cosine
     schedule spans ``max_steps`` (else ``train.max_steps``), shortened to what the time budget
-    allows once the speed is known.
+    allows once the speed is known. ``cap_minutes`` is a hard wall-clock limit that leaves the
+    schedule alone (so the result does not depend on the machine's speed until it is hit); a
+    run it stops short warns and records ``cap_reached`` and ``planned_steps`` in its metrics.
     """
     return run_training(config, dataset_dir, out_dir, max_steps=max_steps,
                         max_minutes=max_minutes, progress=progress, resume=resume,
-                        subset=subset, device=device, log=log, threads=threads
-                        ).out / "checkpoint"
+                        subset=subset, device=device, log=log, threads=threads,
+                        cap_minutes=cap_minutes).out / "checkpoint"
 
 
 def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | str, *,
                  max_steps: int | None = None, max_minutes: float | None = None,
                  progress: bool = True, resume: Path | str | None = None,
                  subset: int | None = None, device: str = "auto",
-                 log: Callable[[str], None] | None = None, threads: int | None = None) -> Run:
+                 log: Callable[[str], None] | None = None, threads: int | None = None,
+                 cap_minutes: float | None = None) -> Run:
     """:func:`train`, returning the finished :class:`Run` (its policy, EMA and history)."""
     t0 = time.monotonic()
     say = log or (lambda s: print(s, file=sys.stderr))
@@ -362,6 +369,7 @@ def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | 
             f"process(es); mean-chunk baseline "
             f"ActionMSE {run.baseline_mse if run.baseline_mse is None else round(run.baseline_mse, 4)}")
     total = int(max_steps or tc.max_steps)
+    run.planned_steps = total
     bar = None
     if dist.main and progress:
         from tqdm import tqdm
@@ -371,7 +379,8 @@ def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | 
     loss_sum, loss_n, window_t, window_steps = 0.0, 0, time.monotonic(), 0
     eval_cost = 0.0
     budget = TimeBudget(total, None if max_minutes is None else 60.0 * max_minutes, t0,
-                        time.monotonic(), run.step)
+                        time.monotonic(), run.step,
+                        None if cap_minutes is None else 60.0 * cap_minutes)
     run.policy.train()
     batches = run.batches()
     while run.step < total:
@@ -417,6 +426,11 @@ def run_training(config: PolicyConfig, dataset_dir: Path | str, out_dir: Path | 
             bar.update(1)
     if bar is not None:
         bar.close()
+    run.cap_reached = budget.stopped_by == "cap" and run.step < run.planned_steps
+    if dist.main and run.cap_reached:
+        loop_s = time.monotonic() - budget.loop_t0
+        say(cap_warning(run.step, run.planned_steps, cap_minutes or 0.0,
+                        (run.step - budget.start_step) / loop_s if loop_s > 0 else 0.0))
     if dist.main:
         if not run.history["eval_step"] or run.history["eval_step"][-1] != run.step:
             run.evaluate()
@@ -434,6 +448,15 @@ def _fmt(values: list) -> str:
     return f"{values[-1]:.4f}" if values else "-"
 
 
+def cap_warning(step: int, planned: int, cap_minutes: float, steps_per_s: float) -> str:
+    """The loud line of a run the wall-clock cap stopped short: its result is not the plan's.
+    ``steps_per_s`` is this run's pace (resumed steps not counted), so the reader sees why."""
+    return (f"WARNING: training stopped by the {cap_minutes:g}-minute cap at step {step} of the "
+            f"planned {planned} ({steps_per_s:.2f} steps/s on this machine): the policy is "
+            f"undertrained, its results are not those of {planned} steps (a longer cap, "
+            f"or a faster or idler machine, reaches them)")
+
+
 @dataclass
 class TimeBudget:
     """Where a time-boxed run's cosine schedule ends, and when it stops.
@@ -441,7 +464,8 @@ class TimeBudget:
     The end is estimated afresh at every step from the planned length (the speed measured so
     far, never past ``planned``), not from the last estimate: a slow start (warm-up, a busy
     machine) that pulled it in must not end the run minutes before its budget once the speed
-    picks up.
+    picks up. ``cap_s`` only stops the run (the schedule keeps its planned end): the result
+    stays that of the planned steps unless the cap is hit; ``stopped_by`` says which stopped it.
     """
 
     planned: int
@@ -449,14 +473,23 @@ class TimeBudget:
     t0: float  # when the run started (its budget counts from here)
     loop_t0: float  # when the training loop started
     start_step: int
+    cap_s: float | None = None
+    stopped_by: str | None = None  # "cap" or "budget" once one of them stopped the run
+
+    def _left(self, limit_s: float, eval_cost: float, now: float) -> float:
+        """Seconds of ``limit_s`` left after room for the final evaluation and save: twice the
+        last one, and until one has been measured, 5 % of the limit."""
+        return limit_s - (now - self.t0) - max(2.0 * eval_cost, 0.05 * limit_s) - 2.0
 
     def end(self, step: int, eval_cost: float, now: float) -> tuple[bool, int]:
+        if self.cap_s is not None and self._left(self.cap_s, eval_cost, now) <= 0:
+            self.stopped_by = "cap"
+            return True, self.planned
         if self.budget_s is None:
             return False, self.planned
-        # Room for the final evaluation and save: twice the last one, and until one has been
-        # measured, 5 % of the budget.
-        left = self.budget_s - (now - self.t0) - max(2.0 * eval_cost, 0.05 * self.budget_s) - 2.0
+        left = self._left(self.budget_s, eval_cost, now)
         if left <= 0:
+            self.stopped_by = "budget"
             return True, self.planned
         done = step - self.start_step
         if done < 20:

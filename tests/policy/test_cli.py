@@ -25,6 +25,7 @@ def test_train_resume_and_eval_mse_from_the_command_line(mapped_dataset, tmp_pat
                  "--max-steps", "6", "--no-progress", *_sets()]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["step"] == 6 and line["checkpoint"] == str(run / "checkpoint")
+    assert line["planned_steps"] == 6 and line["cap_reached"] is False  # no cap, none reached
     assert {p.name for p in run.iterdir()} >= {"checkpoint", "history.json", "curves.png",
                                                "config.yaml"}
     # Resume: the config comes from the checkpoint, the step count continues.
