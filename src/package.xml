@@ -23,6 +23,8 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-av</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 FAST_SAMPLE_PER_TOPIC = 20  # messages decoded per topic by `hato bag check --fast`
+EXPORT_FORMATS = ("lerobot",)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -61,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="keep the original storage file as <name>.damaged")
     p.set_defaults(func=_bag_repair)
 
-    ds = subparsers.add_parser("dataset", help="build training datasets from episode bags")
+    ds = subparsers.add_parser("dataset", help="build training datasets from episode bags, "
+                               "export them (LeRobot)")
     dsub = ds.add_subparsers(dest="dataset_command", metavar="<action>", required=True)
     p = dsub.add_parser("build", help="resample episodes into a memory-mapped dataset")
     p.add_argument("bags", type=Path, nargs="+", help="episode bags or directories of them")
@@ -87,6 +89,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="skip episodes marked or detected as failed")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_dataset_build)
+    p = dsub.add_parser(
+        "export", help="write a built dataset in another format (LeRobot v3.0)",
+        description="Write a dataset made by `hato dataset build` as a LeRobot v3.0 dataset: "
+                    "parquet frames (state, touch, arm joints, action, depth as 16-bit PNG), "
+                    "one MP4 per camera, meta/ (info, stats, tasks, episodes) and a README "
+                    "card. It is written beside --out and renamed into place when complete. "
+                    "See docs/data.md for the field mapping.")
+    p.add_argument("--format", required=True, choices=EXPORT_FORMATS,
+                   help="output format (lerobot: LeRobot v3.0)")
+    p.add_argument("--dataset", type=Path, required=True,
+                   help="dataset directory written by `hato dataset build`")
+    p.add_argument("--out", type=Path, required=True, help="output directory (new or empty)")
+    p.add_argument("--fps", type=int, default=None,
+                   help="frame rate; must equal the dataset's step rate (default: that rate, "
+                        "10 Hz for the paper's datasets)")
+    p.add_argument("--video-codec", default="auto", choices=("auto", "av1", "h264"),
+                   help="colour video codec (auto: AV1 where PyAV encodes it, else H.264)")
+    p.add_argument("--task-text", default=None,
+                   help="task description for every episode (default: each episode's task "
+                        "name, e.g. slippery_handover)")
+    p.add_argument("--force", action="store_true", help="replace a non-empty --out")
+    p.set_defaults(func=_dataset_export)
 
 
 def _record(args: argparse.Namespace) -> int:
@@ -230,4 +254,15 @@ def _dataset_build(args: argparse.Namespace) -> int:
     print(f"dataset {report.out}: {report.episodes} episodes, {report.steps} steps, "
           f"{len(report.skipped)} skipped, {len(report.undecodable)} undecodable messages "
           f"skipped, {report.mb_per_s:.1f} MB/s")
+    return 0
+
+
+def _dataset_export(args: argparse.Namespace) -> int:
+    from hato.data.lerobot import ExportConfig, export_lerobot
+
+    cfg = ExportConfig(fps=args.fps, video_codec=args.video_codec, task_text=args.task_text,
+                       force=args.force)
+    r = export_lerobot(args.dataset, args.out, cfg)
+    print(f"lerobot dataset {r.out}: {r.episodes} episodes, {r.frames} frames at {r.fps} fps, "
+          f"{r.codec} video, {r.bytes_written / 1e6:.1f} MB in {r.seconds:.1f} s")
     return 0
