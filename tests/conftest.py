@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,6 +13,12 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
+# Nothing in the suite may wait on the network (a model hub, a dataset hub): offline, such a
+# wait would hang a test until its timeout instead of failing it.
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
+# The inference server's ONNX exports go to a cache of this run's own, not the user's.
+os.environ.setdefault("HATO_ONNX_CACHE", tempfile.mkdtemp(prefix="hato-onnx-test-"))
 
 REPO = Path(__file__).resolve().parents[1]
 _DOMAINS = range(120, 231)

@@ -32,7 +32,9 @@ ROSDEP = {
     "pyrealsense2": "python3-pyrealsense2-pip", "cyclonedds": None, "rclpy": "rclpy",
     "rosidl_runtime_py": "rclpy", "rcl_interfaces": "rcl_interfaces", "safetensors": "python3-safetensors-pip",
     "diffusers": "python3-diffusers-pip", "ppadb": "python3-pure-python-adb-pip",
-    "rerun": "python3-rerun-sdk-pip",
+    "rerun": "python3-rerun-sdk-pip", "onnx": "python3-onnx-pip",
+    "onnxruntime": "python3-onnxruntime-pip", "onnxscript": "python3-onnx-pip",
+    "pyarrow": "python3-pyarrow", "av": "python3-av",
 }
 # The Cyclone DDS backend stands in for a ROS install and is not a ROS dependency.
 NOT_ROS = {"cyclonedds"}
