@@ -28,6 +28,7 @@ EXECUTING, REPEATING = "executing", "repeating"
 WAITING, STALE, NO_STATE = "holding: no chunk yet", "holding: server stale", "no rig state"
 # Round trips the status carries, newest last: more than a 1 s status period's chunks at 10 Hz.
 ROUND_TRIPS_KEPT = 40
+LATENCY_WINDOW = 10  # latency_s: the median round trip of the last 10 chunks
 
 
 @dataclass
@@ -115,7 +116,6 @@ class PolicyController:
         self._hold: np.ndarray | None = None  # the command held since the hold began
         self._sent: dict[int, float] = {}  # step -> when its observation was sent
         self._in_flight: tuple[int, float] | None = None  # (step, sent) not answered yet
-        self._round_trips: deque[float] = deque(maxlen=10)
         self.round_trips_total = 0  # every chunk's round trip counted since the start
         self.round_trips_recent: deque[float] = deque(maxlen=ROUND_TRIPS_KEPT)
 
@@ -175,7 +175,6 @@ class PolicyController:
         self.last_chunk_time = now
         sent = self._sent.get(start)
         if sent is not None:
-            self._round_trips.append(now - sent)
             self.round_trips_recent.append(now - sent)
             self.round_trips_total += 1
         return True
@@ -183,7 +182,8 @@ class PolicyController:
     @property
     def latency_s(self) -> float:
         """Median observation -> chunk round trip of the last chunks (nan before any)."""
-        return float(np.median(self._round_trips)) if self._round_trips else float("nan")
+        last = list(self.round_trips_recent)[-LATENCY_WINDOW:]
+        return float(np.median(last)) if last else float("nan")
 
     def prefix(self, step: int) -> np.ndarray | None:
         """inpaint: the committed actions the next chunk must start with (None otherwise)."""
