@@ -8,13 +8,15 @@
 - inference latency of one chunk through PolicyRunner.predict, batch 1, all modalities, three
   cameras (median): the reference path (15 DDPM steps on torch; the paper preset's default)
   and, for cpu-small, its default path (the preset's sampler and steps on the server's default
-  backend) and that sampler on torch (to separate the two levers), timed in turns on the same observation after the same warm-up;
+  backend) and that sampler on torch (to separate the two levers), and the default path with
+  two ONNX Runtime threads instead of its one (the thread choice), timed in turns on the same
+  observation after the same warm-up;
 - with ``--mse-steps N``: held-out ActionMSE of a cpu-small model (no vision) trained N steps
   on the synthetic mapped dataset, for each sampler / step count (3 seeds, mean).
 
 Last line: {"train_samples_per_s_small", "train_samples_per_s_paper",
 "loader_samples_per_s_small", "infer_ms_small", "infer_ms_small_sampler_only",
-"infer_ms_small_fast", "fast_path",
+"infer_ms_small_fast", "infer_ms_small_fast_2_threads", "fast_path",
 "infer_ms_paper", "action_mse_by_sampling"} plus the conditions.
 """
 
@@ -112,15 +114,22 @@ def infer_ms(paths: dict[str, tuple], obs: dict, runs: int) -> dict[str, float]:
 def small_inference(cfg, data, dims: dict, tmp: Path, runs: int) -> dict:
     from hato_policy.serving import DEFAULT_BACKEND
 
+    from hato_policy import fast_inference
+
     d = cfg.diffusion
     ref = runner_for(cfg, data, dims, tmp)
     fast = runner_for(cfg, data, dims, tmp, DEFAULT_BACKEND)
+    one, fast_inference.ONNX_THREADS = fast_inference.ONNX_THREADS, 2
+    try:
+        fast2 = runner_for(cfg, data, dims, tmp, DEFAULT_BACKEND)
+    finally:
+        fast_inference.ONNX_THREADS = one
     obs = {f: np.asarray(data.arrays[f][0]) for f in ref.obs_fields}
     fast_sampling = (d.sampler, d.inference_steps)
     ms = infer_ms({"ref": (ref, *REFERENCE[:2]), "sampler_only": (ref, *fast_sampling),
-                   "fast": (fast, *fast_sampling)}, obs, runs)
+                   "fast": (fast, *fast_sampling), "fast2": (fast2, *fast_sampling)}, obs, runs)
     return {"infer_ms_small": ms["ref"], "infer_ms_small_sampler_only": ms["sampler_only"],
-            "infer_ms_small_fast": ms["fast"],
+            "infer_ms_small_fast": ms["fast"], "infer_ms_small_fast_2_threads": ms["fast2"],
             "fast_path": f"{d.sampler} {d.inference_steps} steps, {fast.backend}"}
 
 
@@ -166,7 +175,7 @@ def main() -> None:
     out: dict = {f"{k}_{p}": None for p in ("small", "paper")
                  for k in ("train_samples_per_s", "infer_ms")}
     out.update({"loader_samples_per_s_small": None, "infer_ms_small_sampler_only": None,
-                "infer_ms_small_fast": None,
+                "infer_ms_small_fast": None, "infer_ms_small_fast_2_threads": None,
                 "fast_path": None, "action_mse_by_sampling": None})
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)

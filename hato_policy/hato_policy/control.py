@@ -29,6 +29,9 @@ WAITING, STALE, NO_STATE = "holding: no chunk yet", "holding: server stale", "no
 # Round trips the status carries, newest last: more than a 1 s status period's chunks at 10 Hz.
 ROUND_TRIPS_KEPT = 40
 LATENCY_WINDOW = 10  # latency_s: the median round trip of the last 10 chunks
+# An episode's steps start at a multiple of this: the server seeds a chunk's noise with its
+# observation's step, so the same episode draws the same noise however long the node ran before.
+EPISODE_STEPS = 1_000_000
 
 
 @dataclass
@@ -133,6 +136,7 @@ class PolicyController:
     def new_episode(self) -> None:
         """A reset of the rig: forget every chunk; hold until one from this episode arrives."""
         self.ensemble.reset()
+        self.step = (self.step // EPISODE_STEPS + 1) * EPISODE_STEPS - 1  # next tick: a multiple
         self.episode_start = self.step + 1
         self.last_chunk_time = -math.inf
         self._hold = None

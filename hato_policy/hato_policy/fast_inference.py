@@ -33,6 +33,9 @@ EXPORT_VERSION = 1  # bump when the exported graphs change
 OPSET = 17
 CHECK_ATOL = 1e-3  # torch vs ONNX Runtime on the check input (float32 reorderings: ~1e-6)
 CACHE_KEEP = 8  # exports kept, most recently used first (every trained checkpoint adds one)
+# Intra-op threads per session: the small model's operators are too small to split (one thread
+# was faster than two in bench/policy.py), and the other core stays with the sim and drivers.
+ONNX_THREADS = 1
 
 
 class OnnxUnavailable(RuntimeError):
@@ -145,7 +148,7 @@ class OnnxPolicy:
             raise OnnxUnavailable("the policy must be in eval mode (centre crops)")
         self.policy = policy
         self.fields = list(example_obs)
-        threads = torch.get_num_threads() if threads is None else threads
+        threads = ONNX_THREADS if threads is None else threads
         self.path = (cache or cache_root()) / model_key(policy, example_obs)
         try:
             if not (self.path / "unet.onnx").is_file():

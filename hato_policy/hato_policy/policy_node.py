@@ -149,24 +149,27 @@ class PolicyNode(Node):
             self.pub_arm[s] = self.create_publisher(JointState, t, qos(t))
             t = topics.hand_joint_command(s)
             self.pub_hand[s] = self.create_publisher(JointState, t, qos(t))
-            self._sub(JointState, topics.arm_joint_states(s), f"{s}_arm_joints",
-                      lambda m, s=s: ob.arm_joints_piece(m, s))
-            self._sub(JointState, topics.hand_joint_states(s), f"{s}_hand_joints",
-                      lambda m, s=s: ob.hand_joints_piece(m, s))
-            self._sub(PoseStamped, topics.arm_eef_pose(s), f"{s}_eef_pose", ob.eef_pose_piece)
-            self._sub(TouchArray, topics.hand_touch(s), f"{s}_touch", ob.touch_piece)
         for c in rig.CAMERAS:
             for kind, topic in (("rgb", topics.camera_color(c)), ("depth",
                                                                   topics.camera_depth(c))):
-                self.create_subscription(
-                    Image, topic, lambda m, k=f"{kind}_{c}": self._images.__setitem__(
-                        k, (self._stamp_time(m), m)), qos(topic))
+                self.create_subscription(Image, topic, self._on_image(f"{kind}_{c}"),
+                                         qos(topic))
         self.create_subscription(ActionChunk, topics.POLICY_ACTION_CHUNK, self.on_chunk,
                                  qos(topics.POLICY_ACTION_CHUNK))
         self.create_subscription(DiagnosticStatus, topics.POLICY_SERVER_STATUS,
                                  self.on_server_status, qos(topics.POLICY_SERVER_STATUS))
         self.create_subscription(TaskStatus, topics.SIM_TASK_STATUS, self.on_task_status,
                                  qos(topics.SIM_TASK_STATUS))
+        # The state topics last: a wake-up runs callbacks in subscription order, and a lockstep
+        # tick is answered from the state callbacks, so a frame or an episode change taken in
+        # the same wake-up is in before the tick (else the answer depends on the timing).
+        for s in rig.SIDES:
+            self._sub(JointState, topics.arm_joint_states(s), f"{s}_arm_joints",
+                      lambda m, s=s: ob.arm_joints_piece(m, s))
+            self._sub(JointState, topics.hand_joint_states(s), f"{s}_hand_joints",
+                      lambda m, s=s: ob.hand_joints_piece(m, s))
+            self._sub(PoseStamped, topics.arm_eef_pose(s), f"{s}_eef_pose", ob.eef_pose_piece)
+            self._sub(TouchArray, topics.hand_touch(s), f"{s}_touch", ob.touch_piece)
         if not self.lockstep:
             self.create_timer(1.0 / self.rate_hz, self.control)
             self.create_timer(1.0 / command_hz, self.send_command)
@@ -180,6 +183,12 @@ class PolicyNode(Node):
                 for s, b in boxes.items() if b is not None) or "off"))
 
     # --- plumbing -------------------------------------------------------------------------
+    def _on_image(self, key: str) -> Any:
+        def cb(msg: Any) -> None:
+            self._images[key] = (self._stamp_time(msg), msg)
+
+        return cb
+
     def _param(self, name: str, default: Any, text: str) -> Any:
         return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
 

@@ -114,6 +114,7 @@ class Sim:
                     raise RuntimeError(f"scene is missing {s} {what}")
         self._dt = float(m.opt.timestep)
         self._inv_dt = 1.0 / self._dt
+        self._detect_every = max(1, round(1.0 / (DETECT_HZ * self._dt)))  # physics steps
         self._vmax_dt = np.tile(rig.ARM_MAX_VELOCITY * self._dt, (2, 1))
         pos = np.concatenate([self._arm_pos_act[s] for s in rig.SIDES])
         vel = np.concatenate([self._arm_vel_act[s] for s in rig.SIDES])
@@ -250,13 +251,16 @@ class Sim:
                             for s in rig.SIDES}
         self._touch_rng = np.random.default_rng([seed, 7])
         self.monitor = TaskMonitor(self.task)
-        self._next_detect = t_keep
+        # The servo and the detectors run on the episode's own clock, counted in physics steps:
+        # with the absolute time their float rounding would depend on how long the sim ran
+        # before, and contacts grow such a difference into another outcome.
+        self._ticks = 0
         self.episode += 1
         mujoco.mj_forward(m, d)
         self._kin_stale = False
         # Let the objects settle onto their supports before the episode starts.
         self.step(int(0.2 / m.opt.timestep))
-        self.t0 = float(d.time)
+        self._t0_ticks = self._ticks
         self.monitor.reset()
 
     # --- commands ----------------------------------------------------------------------------
@@ -268,7 +272,7 @@ class Sim:
             raise ValueError(f"{side} arm target must be {rig.ARM_DOF} finite values, got {q}")
         q = np.clip(q, rig.ARM_LOWER, rig.ARM_UPPER)
         i = rig.SIDES.index(side)
-        now = float(self.data.time)
+        now = self._episode_now()
         last = self._sv_last_cmd[i]
         interval = (now - last) if last is not None else 0.0
         self._sv_start[i] = self._sv_setpoint[i]
@@ -286,7 +290,7 @@ class Sim:
         i = rig.SIDES.index(rig.check_side(side))
         q = self.arm_q(side)
         self._sv_start[i] = self._sv_goal[i] = self._sv_setpoint[i] = q
-        self._sv_t0[i], self._sv_inv_dur[i] = float(self.data.time) - 1.0, 1.0
+        self._sv_t0[i], self._sv_inv_dur[i] = self._episode_now() - 1.0, 1.0
         self._sv_last_cmd[i] = None
         self._sv_active = True
 
@@ -308,7 +312,7 @@ class Sim:
         if not self._sv_active:
             return
         d = self.data
-        t = float(d.time) + self._dt
+        t = (self._ticks + 1) * self._dt  # the time this step ends at
         a = np.minimum((t - self._sv_t0) * self._sv_inv_dur, 1.0)
         want = self._sv_start + a * (self._sv_goal - self._sv_start)
         vmax = self._vmax_dt
@@ -330,12 +334,16 @@ class Sim:
             if d.time < t_before:  # MuJoCo reset the data after a divergence
                 raise SimulationDiverged(self._divergence(t_before))
             self._enforce_limits(arm_q)
-            if d.time >= self._next_detect:
-                self._next_detect = d.time + 1.0 / DETECT_HZ
-                self.monitor.update(self.snapshot(), float(d.time))
+            self._ticks += 1
+            if self._ticks % self._detect_every == 0:
+                self.monitor.update(self.snapshot(), self._episode_now())
         self._kin_stale = True
         if not np.all(np.isfinite(d.qpos)):
             raise RuntimeError("simulation diverged (non-finite state); reset it")
+
+    def _episode_now(self) -> float:
+        """Simulated seconds since the reset, from the physics-step count (exact to repeat)."""
+        return self._ticks * self._dt
 
     def _divergence(self, t: float) -> str:
         m = self.model
@@ -361,7 +369,7 @@ class Sim:
     @property
     def time(self) -> float:
         """Simulated seconds since the episode started."""
-        return float(self.data.time) - getattr(self, "t0", 0.0)
+        return (self._ticks - getattr(self, "_t0_ticks", 0)) * self._dt
 
     @property
     def sim_time(self) -> float:

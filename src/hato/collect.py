@@ -29,10 +29,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from hato import topics
+from hato import roles, topics
 from hato.robot import ability_hand
+from hato.stop_signals import stop_signals_held
 
 LEDGER = "collect.jsonl"
+# How long a worker waits for its record graph to stop, and the parent for a worker: the
+# recorder's own stop grace (it finishes the open bag) and a margin for the other nodes.
+STOP_WAIT_S = roles.RECORDER_STOP_GRACE_S + 30.0
 KEEP = ("success", "all")
 # Domains for demos and collections (the test suite takes 120-230), claimed with a file lock.
 DOMAINS = (*range(100, 120), *range(60, 100))
@@ -189,7 +193,7 @@ class RecordGraph:
                  thumb: str = ability_hand.RIG_THUMB):
         self.cmd = [sys.executable, "-m", "hato.cli.main", "up", "record", "--driver", "sim",
                     "--task", task, "--init", init, "--thumb", thumb, "--source", "scripted",
-                    "--clock", clock,
+                    "--clock", clock, "--exit-with-parent",
                     "--output-dir", str(bags_dir),
                     "-p", f"sim_bridge:camera_height:={camera_height}",
                     "-p", f"sim_bridge:camera_width:={camera_width}"]
@@ -198,8 +202,10 @@ class RecordGraph:
 
     def __enter__(self) -> RecordGraph:
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in __exit__
+        # A process group of its own: a terminal's Ctrl-C reaches the worker, which stops the
+        # graph in order (the recorder finishes its bag), and what is left can be swept.
         self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     env=self.env)
+                                     env=self.env, process_group=0)
         return self
 
     def alive(self) -> bool:
@@ -215,14 +221,24 @@ class RecordGraph:
         return "; ".join(lines[-3:]) or f"see {self.log_path}"
 
     def __exit__(self, *exc) -> None:
-        if self.alive():
-            self.proc.send_signal(signal.SIGTERM)
+        """Stop ``hato up`` (SIGTERM: each node gets its grace), then kill whatever of its group
+        is left; a stop signal meanwhile waits (it would cut this short and leave the graph
+        running, answering the next collect on this domain)."""
+        with stop_signals_held():
             try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._log.close()
+                if self.alive():
+                    self.proc.send_signal(signal.SIGTERM)
+                    try:
+                        self.proc.wait(timeout=STOP_WAIT_S)
+                    except subprocess.TimeoutExpired:
+                        self.proc.kill()
+                        self.proc.wait()
+            finally:
+                try:
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass  # the group is empty: every node ended
+                self._log.close()
 
 
 # --- which seeds are done -----------------------------------------------------------------------
@@ -282,10 +298,18 @@ def worker(args: argparse.Namespace) -> int:
     """Play ``args.seeds`` on a record graph of this worker's own; one JSON line per episode."""
     from hato import graph
 
-    def on_term(_signum, _frame):
-        raise SystemExit(143)  # unwinds: the record graph is stopped on the way out
+    stopping: list[int] = []
 
-    signal.signal(signal.SIGTERM, on_term)
+    def on_stop(signum, _frame):
+        # Unwind once: the record graph is stopped on the way out. A Ctrl-C reaches this worker
+        # and its parent together, and the parent then sends SIGTERM; that second stop must not
+        # interrupt the first one's shutdown of the graph.
+        if not stopping:
+            stopping.append(signum)
+            raise SystemExit(128 + signum)
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, on_stop)
     out = Path(args.out)
     dom, fd = claim_domain()
     env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -398,9 +422,10 @@ def collect(task: str, episodes: int, out: Path, jobs: int = 1, init: str = "def
                 p.send_signal(signal.SIGTERM)
         for p in procs:
             try:
-                p.wait(timeout=60)
+                p.wait(timeout=STOP_WAIT_S + 30.0)
             except subprocess.TimeoutExpired:
-                p.kill()
+                p.kill()  # its graph notices (--exit-with-parent) and stops
+                p.wait()
     if errors:
         raise RuntimeError("; ".join(errors))
     rows = [ledger[s] for s in seeds if s in ledger]

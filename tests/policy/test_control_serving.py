@@ -8,7 +8,14 @@ import time
 
 import numpy as np
 import pytest
-from hato_policy.control import EXECUTING, REPEATING, STALE, WAITING, PolicyController
+from hato_policy.control import (
+    EPISODE_STEPS,
+    EXECUTING,
+    REPEATING,
+    STALE,
+    WAITING,
+    PolicyController,
+)
 from hato_policy.serving import InferenceWorker, LatestSlot
 
 from hato import rig
@@ -94,12 +101,16 @@ def test_chunks_from_before_an_episode_reset_are_ignored():
     m = measured()
     for i in range(5):
         core.tick(0.1 * i, m)
-    core.new_episode()  # episode starts at step 5
+    core.new_episode()  # the episode's steps start at the next multiple of EPISODE_STEPS
+    assert core.episode_start == EPISODE_STEPS
     assert not core.on_chunk(3, chunk_from(m), now=0.5)
     assert core.counters.ignored == 1
-    assert core.tick(0.5, m).state == WAITING
-    assert core.on_chunk(5, chunk_from(m), now=0.55)
+    t = core.tick(0.5, m)
+    assert t.state == WAITING and t.step == EPISODE_STEPS
+    assert core.on_chunk(EPISODE_STEPS, chunk_from(m), now=0.55)
     assert core.tick(0.6, m).state == EXECUTING
+    core.new_episode()  # at once again: the next multiple, never the same steps twice
+    assert core.episode_start == 2 * EPISODE_STEPS
 
 
 def test_inpaint_prefix_covers_the_measured_latency_plus_one_step():

@@ -168,10 +168,22 @@ def test_sync_mode_runs_the_model_in_the_policy_node(graph_context):
     assert q1[5] - q0[5] > 0.05
 
 
+class SeededRunner(DriftRunner):
+    """DriftRunner plus noise drawn from the seed the server passes (the observation's step)."""
+
+    def predict(self, obs, prefix=None, seed=None):
+        out = super().predict(obs, prefix, seed)
+        assert seed is not None, "the server must seed every prediction (seed_by_step)"
+        return out + np.random.default_rng(seed).normal(0.0, 0.01, out.shape).astype(out.dtype)
+
+
 def _lockstep_run(steps: int, uses: list[tuple[int, int]] | None = None,
+                  runner: DriftRunner | None = None, reset_after: int | None = None,
                   **policy_params) -> tuple[list[np.ndarray], int]:
     """Run the deploy graph on the lockstep clock for ``steps`` control steps; ``uses`` gets
-    (observed step, step it is used at) of every chunk the policy node's core takes."""
+    (observed step, step it is used at) of every chunk the policy node's core takes. With
+    ``reset_after``, the sim starts seed 5 again once that many steps ran, and the actions are
+    the new episode's."""
     from hato_policy.inference_server import InferenceServer
     from hato_policy.policy_node import PolicyNode
     from hato_sim.sim_bridge import SimBridge
@@ -181,7 +193,7 @@ def _lockstep_run(steps: int, uses: list[tuple[int, int]] | None = None,
         Parameter("clock", value="lockstep"), Parameter("camera_height", value=48),
         Parameter("camera_width", value=64), Parameter("camera_names", value=["head"]),
         Parameter("publish_depth", value=False)])
-    server = InferenceServer(runner=DriftRunner(delay=0.0), parameter_overrides=[
+    server = InferenceServer(runner=runner or DriftRunner(delay=0.0), parameter_overrides=[
         Parameter("seed_by_step", value=True), Parameter("nice", value=0)])
     policy = PolicyNode(parameter_overrides=[
         Parameter("lockstep", value=True), Parameter("use_sim_time", value=True),
@@ -196,12 +208,22 @@ def _lockstep_run(steps: int, uses: list[tuple[int, int]] | None = None,
 
         policy.core.on_chunk = on_chunk
     actions: list[np.ndarray] = []
+
+    def on_action(m) -> None:  # with reset_after, the actions of the steps after the reset
+        if reset_after is None or policy.core.step >= policy.core.episode_start > 0:
+            actions.append(np.array(m.data))
+
     sim.create_subscription(get_message("std_msgs/msg/Float64MultiArray"), topics.POLICY_ACTION,
-                            lambda m: actions.append(np.array(m.data)), 50)
+                            on_action, 50)
     ex = executors.SingleThreadedExecutor()
     for n in (sim, server, policy):
         ex.add_node(n)
     try:
+        if reset_after is not None:
+            SimReset = get_message(topics.spec(topics.SIM_RESET).type)
+            pub = sim.create_publisher(SimReset, topics.SIM_RESET, 10)
+            assert _spin(ex, lambda: policy.core.step >= reset_after, 60.0), policy.state
+            pub.publish(SimReset(task="slippery_handover", seed=5, init="default"))
         assert _spin(ex, lambda: len(actions) >= steps, 60.0), (len(actions), policy.state)
         ticks = sim.ticks
     finally:
@@ -220,6 +242,16 @@ def test_lockstep_deploy_is_deterministic(graph_context):
     moving = np.abs(np.diff(np.array(a)[:, SL["left_arm"].start + 5])).max()
     assert moving > 0.01  # the policy moved the wrist
     np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+def test_a_lockstep_episode_repeats_however_long_the_graph_ran_before_it(graph_context):
+    """The same seed, started after 4 or after 9 steps of another episode, gives the same
+    actions: chunks are seeded by the episode's own steps, the sim runs on the episode's clock."""
+    runs = [_lockstep_run(20, runner=SeededRunner(delay=0.0), reset_after=k)[0] for k in (4, 9)]
+    assert len(runs[0]) == len(runs[1]) == 20
+    moving = np.abs(np.diff(np.array(runs[0])[:, SL["left_arm"].start + 5])).max()
+    assert moving > 0.01  # the policy moved the wrist in the new episode
+    np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
 
 
 @pytest.mark.parametrize("delay", [1, 3])

@@ -77,3 +77,42 @@ def test_hand_joints_never_leave_their_range_when_slammed(stacking_sim):
                 q = sim.data.qpos[adr]
                 worst = max(worst, float(np.max(np.maximum(lo - q, q - hi))))
             assert worst <= TOL, f"{side} hand out of range by {np.rad2deg(worst):.2f} deg"
+
+
+def _episode(sim, start_time: float) -> tuple[np.ndarray, list[int]]:
+    """Seed 3 of the handover, started at simulated time ``start_time``, under a command
+    stream that moves both arms and closes the hands: every physics step's joint positions,
+    and the steps the task's detectors ran at."""
+    sim.data.time = start_time  # the sim bridge's clock runs on across episodes
+    sim.reset("slippery_handover", 3)
+    q0 = {s: sim.arm_q(s) for s in rig.SIDES}
+    qpos, detected, update = [], [], sim.monitor.update
+    for k in range(600):
+        sim.monitor.update = lambda snap, t, k=k: (detected.append(k), update(snap, t))
+        if k % 5 == 0:
+            for i, s in enumerate(rig.SIDES):
+                wave = 0.2 * np.sin(0.01 * k + i) * np.eye(rig.ARM_DOF)[1 + i]
+                sim.set_arm_targets(s, q0[s] + wave)
+                sim.set_hand_targets(s, np.full(rig.HAND_DOF, min(1.0, k / 400)),
+                                     normalized=True)
+        sim.step(1)
+        qpos.append(sim.data.qpos.copy())
+    return np.array(qpos), detected
+
+
+def test_an_episode_is_the_same_whatever_time_it_starts_at():
+    """On the lockstep clock a rerun of a seed must repeat bit for bit, however long the sim
+    ran before the episode: the servo and the detectors count the episode's own steps."""
+    from hato_sim.sim import DETECT_HZ, Sim
+
+    sim = Sim("slippery_handover", 0, camera_height=48, camera_width=64)
+    try:
+        early, early_detected = _episode(sim, 0.4)
+        late, late_detected = _episode(sim, 1000.0)
+        assert np.array_equal(early, late), float(np.max(np.abs(early - late)))
+        assert late_detected == early_detected
+        every = round(1 / (DETECT_HZ * sim.timestep))
+        assert early_detected == list(range(every - 1, 600, every))
+        assert sim.time == 600 * sim.timestep
+    finally:
+        sim.close()

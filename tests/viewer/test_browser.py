@@ -48,8 +48,9 @@ def _decode(png: bytes) -> np.ndarray:
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1].astype(float)
 
 
-def _saturated(panel: np.ndarray, chroma: float = 60.0) -> float:
-    """Share of strongly coloured pixels (the page's own chrome is grey)."""
+def _coloured(panel: np.ndarray, chroma: float = 10.0) -> float:
+    """Share of coloured pixels: the page's own chrome and empty panels are grey (chroma under 5),
+    every colour of the depth colour map, its dark far end included, is above 10."""
     return float(((panel.max(axis=2) - panel.min(axis=2)) > chroma).mean())
 
 
@@ -57,7 +58,7 @@ def _scene(img: np.ndarray) -> bool:
     """The camera panels show frames: each depth panel is mostly colour-mapped (the welcome page
     and empty panels are grey), no colour panel is blank or still loading (nearly uniform)."""
     colour, depth = _panels(img, COLOUR_ROW), _panels(img, DEPTH_ROW)
-    return all(_saturated(d) > 0.3 for d in depth) and all(c.std() > 12.0 for c in colour)
+    return all(_coloured(d) > 0.5 for d in depth) and all(c.std() > 12.0 for c in colour)
 
 
 def _free_port() -> int:
@@ -111,6 +112,35 @@ def _wait_for_camera_frames(timeout: float) -> None:
     ex.add_node(node)
     try:
         assert graph.spin_until(ex, lambda: bool(frames), timeout), "the sim published no frames"
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        graph.shutdown()
+
+
+def _reset_sim(seed: int, timeout: float) -> None:
+    """Start another episode, so the scene changes whatever the first one had come to (the
+    scripted operator may have finished it and left the arms still); returns once the sim
+    reports the new episode."""
+    from hato import graph, topics
+    from hato.graph.msgs import get_message
+
+    reset_type = get_message(topics.spec(topics.SIM_RESET).type)
+    graph.init(args=[])
+    node = graph.Node("browser_test_reset")
+    pub = node.create_publisher(reset_type, topics.SIM_RESET, graph.topic_qos(topics.SIM_RESET))
+    seeds: list[int] = []
+    node.create_subscription(get_message(topics.spec(topics.SIM_TASK_STATUS).type),
+                             topics.SIM_TASK_STATUS, lambda m: seeds.append(int(m.seed)),
+                             graph.topic_qos(topics.SIM_TASK_STATUS))
+    ex = graph.executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        assert graph.spin_until(ex, lambda: pub.get_subscription_count() > 0, timeout), \
+            "the sim bridge never subscribed to the reset topic"
+        pub.publish(reset_type(task="slippery_handover", seed=seed, init="default"))
+        assert graph.spin_until(ex, lambda: seed in seeds, timeout), \
+            f"the sim never reported seed {seed} (saw {sorted(set(seeds))})"
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -179,11 +209,17 @@ def test_live_view_renders_cameras(graph_domain, chromium, tmp_path):
                 deadline = t0 + 660.0
                 first = shot()
                 while not _scene(_decode(first)):
-                    assert time.monotonic() < deadline, \
-                        f"the camera panels never showed frames ({stages})"
+                    if time.monotonic() >= deadline:
+                        (tmp_path / "no_scene.png").write_bytes(first)
+                        tail = "\n".join(lines[-40:])
+                        raise AssertionError(
+                            f"the camera panels never showed frames ({stages}); last screenshot "
+                            f"{tmp_path / 'no_scene.png'}; the role's last lines:\n{tail}")
                     first = shot()
                 reached("scene")
                 before = _panels(_decode(first), COLOUR_ROW)
+                _reset_sim(1, 60.0)
+                reached("reset")
                 while True:
                     later = shot()
                     img = _decode(later)

@@ -109,7 +109,8 @@ def _chunk(ts, horizon=8, start=40):
                                    frame_id="")
     return T["hato_msgs/msg/ActionChunk"](header=hdr, start_step=start, horizon=horizon,
                                           action_dim=rig.ACTION_DIM, names=[],
-                                          data=actions.ravel(), inference_time=0.12)
+                                          data=actions.ravel(), inference_time=0.12,
+                                          prefix_length=0)
 
 
 def test_policy_chunk_as_future_trajectory(ts):

@@ -19,6 +19,7 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
 from hato_policy.config import PolicyConfig, check_sampling
+from hato_policy.model.ddim import DdimSteps
 from hato_policy.model.encoders import ObservationEncoder
 from hato_policy.model.unet1d import ConditionalUnet1D
 
@@ -46,6 +47,28 @@ def make_sample_scheduler(cfg: PolicyConfig, sampler: str, steps: int
     return sched
 
 
+class SchedulerSteps:
+    """A diffusers scheduler behind :class:`DdimSteps`' interface (DDPM: its steps draw noise)."""
+
+    def __init__(self, sched: DDPMScheduler | DDIMScheduler) -> None:
+        self.sched, self.timesteps = sched, sched.timesteps
+
+    def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        return self.sched.add_noise(x0, noise, t)
+
+    def step(self, i: int, model_output: torch.Tensor, x: torch.Tensor,
+             generator: torch.Generator | None = None) -> torch.Tensor:
+        return self.sched.step(model_output, self.timesteps[i], x, generator=generator
+                               ).prev_sample
+
+
+def sample_steps(sched: DDPMScheduler | DDIMScheduler) -> DdimSteps | SchedulerSteps:
+    """The fast DDIM steps where they apply, else the scheduler's own."""
+    if isinstance(sched, DDIMScheduler) and not sched.config.thresholding:
+        return DdimSteps(sched)
+    return SchedulerSteps(sched)
+
+
 class DiffusionPolicy(nn.Module):
     def __init__(self, cfg: PolicyConfig, lowdim_dims: Mapping[str, int]) -> None:
         super().__init__()
@@ -70,6 +93,7 @@ class DiffusionPolicy(nn.Module):
         sampler = getattr(self, "sampler", None) if sampler is None else sampler
         steps = getattr(self, "inference_steps", None) if steps is None else steps
         self.sample_scheduler = make_sample_scheduler(self.cfg, str(sampler), steps)
+        self.sample_steps = sample_steps(self.sample_scheduler)
         self.sampler, self.inference_steps = str(sampler), int(steps)
 
     def forward(self, batch: Mapping[str, object]) -> torch.Tensor:
@@ -114,15 +138,15 @@ class DiffusionPolicy(nn.Module):
                                    or not 0 <= d < self.horizon):
             raise ValueError(f"prefix must be (B, 0..{self.horizon - 1}, {self.action_dim}), "
                              f"got {tuple(prefix.shape)}")
-        sched = self.sample_scheduler
-        for t in sched.timesteps:
+        steps = self.sample_steps
+        for i, t in enumerate(steps.timesteps):
             if d:
                 eps = torch.randn(prefix.shape, generator=generator, device=x.device,
                                   dtype=x.dtype)
-                x[:, :d] = sched.add_noise(prefix, eps, t.reshape(1))
+                x[:, :d] = steps.add_noise(prefix, eps, t.reshape(1))
             tt = torch.full((b,), int(t), device=x.device, dtype=torch.long)
             out = net(x, tt, cond)
-            x = sched.step(out, t, x, generator=generator).prev_sample
+            x = steps.step(i, out, x, generator)
         if d:
             x[:, :d] = prefix
         return x

@@ -16,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from hato import roles
@@ -50,6 +51,9 @@ class Supervisor:
         self.procs: dict[str, subprocess.Popen] = {}
         self.restarts: dict[str, int] = {}
         self.stopping = False
+        # --exit-with-parent: the launcher's pid; when this process is handed to another parent
+        # (the launcher died, even by SIGKILL), the nodes stop instead of running on unowned
+        self.parent = os.getppid() if getattr(args, "exit_with_parent", False) else None
 
     def _start(self, spec: roles.NodeSpec) -> None:
         cmd = spec.program(sys.executable, self.args.params_file) + _extra_ros_args(self.args)
@@ -71,6 +75,10 @@ class Supervisor:
             if deadline is not None and time.monotonic() >= deadline:
                 print(f"hato up: --duration {self.args.duration:g}s reached, stopping", flush=True)
                 return self.stop(0)
+            if self.parent is not None and os.getppid() != self.parent:
+                print(f"hato up: the process that started it (pid {self.parent}) is gone, "
+                      "stopping", file=sys.stderr, flush=True)
+                return self.stop(1)
             for spec in self.specs:
                 code = self.procs[spec.name].poll()
                 if code is None or self.stopping:
@@ -89,29 +97,46 @@ class Supervisor:
 
     def stop(self, status: int) -> int:
         """SIGTERM every node, then SIGKILL each one still running after its own grace time
-        (long for the recorder, which finishes its bag first)."""
+        (long for the recorder, which finishes its bag first). Nothing cuts this short: a
+        further Ctrl-C or SIGTERM is only reported, and a node slow to be reaped after SIGKILL
+        is waited for, so no node is left running."""
         self.stopping = True
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, _already_stopping)
         grace = {s.name: getattr(s, "stop_grace_s", GRACE_SEC) for s in self.specs}
         live = {n: p for n, p in self.procs.items() if p.poll() is None}
         for p in live.values():
-            p.send_signal(signal.SIGTERM)
+            _signal(p, signal.SIGTERM)
         t0 = time.monotonic()
         told = False
+        killed: set[str] = set()
         while live:
             live = {n: p for n, p in live.items() if p.poll() is None}
-            for name, p in list(live.items()):
-                if time.monotonic() - t0 >= grace.get(name, GRACE_SEC):
+            for name, p in live.items():
+                if name not in killed and time.monotonic() - t0 >= grace.get(name, GRACE_SEC):
                     print(f"hato up: {name} did not stop within {grace.get(name, GRACE_SEC):g} "
                           "s of SIGTERM: killing it", file=sys.stderr, flush=True)
-                    p.kill()
-                    p.wait(timeout=5.0)
-                    del live[name]
+                    _signal(p, signal.SIGKILL)
+                    killed.add(name)
             if live and not told and time.monotonic() - t0 > GRACE_SEC:
                 print(f"hato up: waiting for {', '.join(live)} to finish", flush=True)
                 told = True
             time.sleep(0.05)
         print("hato up: all nodes stopped", flush=True)
         return status
+
+
+def _signal(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        proc.send_signal(sig)
+    except ProcessLookupError:
+        pass  # it ended meanwhile
+
+
+def _already_stopping(_signum=None, _frame=None) -> None:
+    # os.write, not print: a handler that prints while the main thread prints raises
+    os.write(2, b"hato up: stopping the nodes already\n")
 
 
 def _node_class(module_name: str):
@@ -173,8 +198,7 @@ def up(args: argparse.Namespace) -> int:
     sup = Supervisor(specs, args)
     # SIGTERM and Ctrl-C stop the nodes; a further SIGTERM while they stop must not cut that
     # short (the nodes would be left running)
-    install_stop_handlers(on_repeated_term=lambda: print(
-        "hato up: stopping the nodes already", file=sys.stderr, flush=True))
+    install_stop_handlers(on_repeated_term=_already_stopping)
     try:
         sup.start()
         return sup.watch()
@@ -234,5 +258,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--restart", action="store_true", help="restart a node that dies")
     p.add_argument("--max-restarts", type=int, default=5)
     p.add_argument("--duration", type=float, help="stop the role after this many seconds")
+    p.add_argument("--exit-with-parent", action="store_true",
+                   help="stop the role when the process that started it ends (for launchers "
+                        "such as hato collect: a killed launcher leaves no graph behind)")
     p.add_argument("--list", action="store_true", help="print the node commands and exit")
     p.set_defaults(func=up)
