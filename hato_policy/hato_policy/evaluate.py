@@ -131,6 +131,10 @@ class DeployGraph:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.logs: list[Any] = []
         self.status: Any = None
+        # episode -> simulated seconds at its first success status: the sim runs on between
+        # the success and the moment this process reads it (the lockstep clock's status comes
+        # with every tick), and the trial's time is the success's
+        self.success_at: dict[int, float] = {}
         self.policy: dict[str, str] = {}
         self.server: dict[str, str] = {}
         self.recorder: Any = None
@@ -210,6 +214,8 @@ class DeployGraph:
 
     def _on_status(self, msg: Any) -> None:
         self.status = msg
+        if msg.success:
+            self.success_at.setdefault(int(msg.episode), float(msg.elapsed))
 
     def _on_policy(self, msg: Any) -> None:
         self.policy = {kv.key: kv.value for kv in msg.values}
@@ -282,6 +288,7 @@ class DeployGraph:
             t.pickup, t.success, t.sim_time = bool(s.pickup), bool(s.success), float(s.elapsed)
             if t.success:
                 t.end = "success"
+                t.sim_time = self.success_at.get(episode, t.sim_time)
                 break
             if t.sim_time >= time_limit:
                 t.end = "time_limit"

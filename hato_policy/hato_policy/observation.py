@@ -86,8 +86,12 @@ class RigReadings:
         item = self._latest.get(key)
         return math.inf if item is None else now - item[0]
 
-    def clear(self) -> None:
-        self._latest.clear()
+    def clear(self, before: float | None = None) -> None:
+        """Forget every reading, or (``before``) those that arrived before that time."""
+        if before is None:
+            self._latest.clear()
+        else:
+            self._latest = {k: v for k, v in self._latest.items() if v[0] >= before}
 
     def _fresh(self, key: str, now: float, max_age: float, missing: list[str]) -> Any:
         item = self._latest.get(key)

@@ -124,7 +124,10 @@ class PolicyNode(Node):
         self._tick_times: deque[float] = deque(maxlen=int(max(10.0, 30.0 * self.rate_hz)))
         # lockstep bookkeeping: the tick to answer, the next control step's sim time (ns), the
         # chunks received but not yet due, and the last answer (re-sent on a repeated tick)
-        self.gate = lockstep.TickGate(STATE_TOPICS, self._on_tick, self._on_repeat)
+        # the task status is an input of every tick: an episode change is known before its
+        # first tick is answered, whichever of the sim's topics arrives first
+        self.gate = lockstep.TickGate([*STATE_TOPICS, topics.SIM_TASK_STATUS], self._on_tick,
+                                      self._on_repeat)
         self._tick_ns: int | None = None
         self._tick_wall = 0.0
         self._answered_ns = -1
@@ -280,10 +283,13 @@ class PolicyNode(Node):
         if self.episode is not None and ep != self.episode:
             self.core.new_episode()
             self._cmd_prev = self._cmd = self._sent = None
-            # readings from before the reset must not become the hold position
-            self.readings.clear()
-            self._images.clear()
-            self._raw.clear()
+            # readings from before the reset must not become the hold position (in lockstep,
+            # the reset's first tick may have come in first: it is stamped with the reset)
+            start = lockstep.stamp_ns(msg) * 1e-9 if self.lockstep else None
+            self.readings.clear(before=start)
+            self._images = {k: v for k, v in self._images.items()
+                            if start is not None and v[0] >= start}
+            self._raw = {k: v for k, v in self._raw.items() if start is not None and v[0] >= start}
             self._deferred.clear()
             self._in_flight = None
             self._next_control_ns = None  # the episode's first tick is a control step
@@ -291,6 +297,8 @@ class PolicyNode(Node):
                                    "until a chunk of it arrives")
         self.episode = ep
         self._episode_seed = int(msg.seed)
+        if self.lockstep:
+            self.gate.feed(topics.SIM_TASK_STATUS, lockstep.stamp_ns(msg))
 
     def _refresh(self) -> None:
         """Convert the state messages that arrived since the last step."""
@@ -396,7 +404,10 @@ class PolicyNode(Node):
                                   self._answer, strict=True):
                     pub.publish(m)
             return
-        alpha = min(max((now - self._t_cmd) * self.rate_hz, 0.0), 1.0)
+        since = now - self._t_cmd
+        if self.lockstep:  # whole nanoseconds: the same fraction whatever the absolute time
+            since = round(since * 1e9) * 1e-9
+        alpha = min(max(since * self.rate_hz, 0.0), 1.0)
         q = self.core.guard.between(self._cmd_prev + alpha * (self._cmd - self._cmd_prev),
                                     self._sent)
         self._sent = q

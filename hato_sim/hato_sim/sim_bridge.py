@@ -297,9 +297,10 @@ class SimBridge(Node):
         self._publish_tick()
 
     def _publish_tick(self, again: bool = False) -> None:
-        """The tick's inputs, all stamped alike: the rig state and the object poses (and the
-        task status when it changed: the scripted operator starts an episode on it)."""
-        self._publish_status(force=again)
+        """The tick's inputs, all stamped alike: the task status, the rig state and the object
+        poses. The status goes with every tick: a participant that waits for it (the policy
+        node) knows of a reset before it answers the reset's first tick."""
+        self._publish_status(force=True)
         self._publish_state()
         self._publish_objects()
 

@@ -254,6 +254,42 @@ def test_a_lockstep_episode_repeats_however_long_the_graph_ran_before_it(graph_c
     np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
 
 
+def test_a_lockstep_tick_waits_for_the_task_status_of_its_episode(graph_context):
+    """A reset's first tick can reach the policy node before the reset's task status (two DDS
+    writers, not ordered): the tick is answered only once that status is in, as the first step
+    of the new episode, and the readings the tick brought survive the episode change."""
+    from hato_policy.control import EPISODE_STEPS
+    from hato_policy.policy_node import STATE_TOPICS, PolicyNode, TaskStatus
+
+    from hato.graph import convert
+
+    def status(episode: int, t_ns: int):
+        m = TaskStatus(task="slippery_handover", seed=5, episode=episode)
+        m.header.stamp = convert.ns_to_stamp(t_ns)
+        return m
+
+    policy = PolicyNode(parameter_overrides=[Parameter("lockstep", value=True),
+                                             Parameter("use_sim_time", value=True)])
+    try:
+        first, reset = 1_000_000_000, 1_200_000_000
+        policy.on_task_status(status(1, first))
+        for t in STATE_TOPICS:
+            policy.gate.feed(t, first)
+        assert policy.gate.answered == first
+        policy.readings.set("left_arm_joints", np.zeros(6), reset * 1e-9)  # the reset's tick
+        policy.readings.set("right_arm_joints", np.zeros(6), first * 1e-9)  # the episode before
+        for t in STATE_TOPICS:
+            policy.gate.feed(t, reset)
+        assert policy.gate.answered == first  # the state alone does not answer it
+        policy.on_task_status(status(2, reset))
+        assert policy.gate.answered == reset
+        assert policy.core.episode_start == EPISODE_STEPS == policy.core.step
+        assert policy.readings.get("left_arm_joints") is not None
+        assert policy.readings.get("right_arm_joints") is None
+    finally:
+        policy.destroy_node()
+
+
 @pytest.mark.parametrize("delay", [1, 3])
 def test_the_delayed_lockstep_clock_uses_each_chunk_exactly_d_steps_late(graph_context, delay):
     uses: list[tuple[int, int]] = []
