@@ -9,8 +9,8 @@ Every stamp and /clock is simulated time. Physics runs at physics_hz under one o
 - ``real_time``: locked to the wall clock.
 - ``fast``: as fast as it can go; nodes follow /clock (use_sim_time).
 - ``lockstep``: one control tick (1 / state_hz) at a time, and a tick only once every controller
-  has answered the previous one. The bridge publishes /clock, the rig state and /sim/objects
-  stamped with the tick's time ``t``, then waits. A participant answers tick ``t`` by publishing
+  has answered the previous one. The bridge publishes /clock, /sim/task_status, the rig state
+  and /sim/objects stamped with the tick's time ``t``, then waits. A participant answers tick ``t`` by publishing
   on its command topic (each of ``lockstep_topics``, by default the four arm and hand
   joint_command topics) a message with ``header.stamp == t``, computed from the inputs stamped
   ``t``; with nothing to command it sends an empty JointState (no names) stamped ``t``. Commands
