@@ -50,6 +50,11 @@ STATE_TOPICS = [f(s) for s in rig.SIDES for f in (topics.arm_joint_states, topic
                                                    topics.hand_joint_states, topics.hand_touch)]
 
 
+def _since(items: dict[str, tuple], start: float | None) -> dict[str, tuple]:
+    """The (time, ...) entries from ``start`` on; none when ``start`` is None."""
+    return {} if start is None else {k: v for k, v in items.items() if v[0] >= start}
+
+
 class PolicyNode(Node):
     def __init__(self, runner: Any = None, **kwargs: Any) -> None:
         super().__init__("policy_node", **kwargs)
@@ -287,9 +292,8 @@ class PolicyNode(Node):
             # the reset's first tick may have come in first: it is stamped with the reset)
             start = lockstep.stamp_ns(msg) * 1e-9 if self.lockstep else None
             self.readings.clear(before=start)
-            self._images = {k: v for k, v in self._images.items()
-                            if start is not None and v[0] >= start}
-            self._raw = {k: v for k, v in self._raw.items() if start is not None and v[0] >= start}
+            self._images = _since(self._images, start)
+            self._raw = _since(self._raw, start)
             self._deferred.clear()
             self._in_flight = None
             self._next_control_ns = None  # the episode's first tick is a control step

@@ -246,10 +246,10 @@ class SimBridge(Node):
         self._last_status = None
         self.get_logger().info(f"reset: {self.sim.task.name} seed {self.sim.seed} "
                                f"({self.sim.init}), episode {self.sim.episode}")
-        self._publish_status(force=True)  # first: the operator learns of the new episode
         if self.lockstep:
-            self._start_tick()
+            self._start_tick()  # the tick carries the status first
         else:
+            self._publish_status(force=True)  # first: the operator learns of the new episode
             self._publish_state()
 
     # --- the loop ------------------------------------------------------------------------------
@@ -344,6 +344,8 @@ class SimBridge(Node):
         if not self.lockstep and t + 1e-9 >= self._next_obj:  # lockstep: once per tick
             self._next_obj = t + 1.0 / self.objects_hz
             self._publish_objects()
+        if self.lockstep:
+            return  # the status goes with each tick
         if t + 1e-9 >= self._next_status:
             self._next_status = t + 0.5
             self._publish_status(force=True)

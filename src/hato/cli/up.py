@@ -107,7 +107,7 @@ class Supervisor:
         grace = {s.name: getattr(s, "stop_grace_s", GRACE_SEC) for s in self.specs}
         live = {n: p for n, p in self.procs.items() if p.poll() is None}
         for p in live.values():
-            _signal(p, signal.SIGTERM)
+            p.send_signal(signal.SIGTERM)
         t0 = time.monotonic()
         told = False
         killed: set[str] = set()
@@ -117,7 +117,7 @@ class Supervisor:
                 if name not in killed and time.monotonic() - t0 >= grace.get(name, GRACE_SEC):
                     print(f"hato up: {name} did not stop within {grace.get(name, GRACE_SEC):g} "
                           "s of SIGTERM: killing it", file=sys.stderr, flush=True)
-                    _signal(p, signal.SIGKILL)
+                    p.send_signal(signal.SIGKILL)  # a no-op once it ended
                     killed.add(name)
             if live and not told and time.monotonic() - t0 > GRACE_SEC:
                 print(f"hato up: waiting for {', '.join(live)} to finish", flush=True)
@@ -125,13 +125,6 @@ class Supervisor:
             time.sleep(0.05)
         print("hato up: all nodes stopped", flush=True)
         return status
-
-
-def _signal(proc: subprocess.Popen, sig: int) -> None:
-    try:
-        proc.send_signal(sig)
-    except ProcessLookupError:
-        pass  # it ended meanwhile
 
 
 def _already_stopping(_signum=None, _frame=None) -> None:
