@@ -24,7 +24,9 @@ import sys
 import time
 from pathlib import Path
 
-from hato_policy.ensemble import MODES
+from hato_policy.ensemble import AUTO, DEFAULT_BLEND_STEPS, MODES, execution_mode
+
+from hato_policy import checkpoint
 
 DELAYS = (1, 2, 3, 5, 8)
 
@@ -42,9 +44,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help=f"aggregation modes (default all: {' '.join(MODES)})")
     p.add_argument("--trials", type=int, default=20, help="unseen seeds per delay and mode")
     p.add_argument("--seed-start", type=int, help="first seed (default: hato eval sim's)")
+    p.add_argument("--blend-steps", type=int, help="the policy node's chunk blending, steps "
+                   "(default: the node's)")
+    p.add_argument("--compare", nargs="+", type=Path, default=[], metavar="JSON",
+                   help="earlier runs' latency.json files, drawn dashed in the plot (before "
+                   "and after a change)")
     p.add_argument("--out", type=Path, default=Path("eval/latency"), help="output directory")
-    p.add_argument("--default-aggregate", default="mean",
-                   help="the deploy role's default mode, named in the JSON line")
+    p.add_argument("--default-aggregate", help="the deploy role's default mode for this "
+                   "checkpoint, named in the JSON line (default: what auto resolves to)")
     return p.parse_args(argv)
 
 
@@ -59,8 +66,9 @@ def default_checkpoint(task: str) -> Path:
 
 
 def _plan_key(args: argparse.Namespace, delay: int) -> dict:
-    return {"checkpoint": [str(args.checkpoint)], "aggregate": list(args.aggregate),
-            "task": args.task, "delay": delay}
+    return {"checkpoints": [str(args.checkpoint)], "aggregates": list(args.aggregate),
+            "task": args.task, "delay": delay,
+            "blend_steps": -1 if args.blend_steps is None else args.blend_steps}
 
 
 def _cached(args: argparse.Namespace, delay: int, out: Path) -> dict | None:
@@ -70,8 +78,9 @@ def _cached(args: argparse.Namespace, delay: int, out: Path) -> dict | None:
         return None
     data = json.loads(f.read_text())
     plan = data.get("plan", {})
+    plan.setdefault("blend_steps", -1)  # written before blending existed: the node's default
     same = all(plan.get(k) == v for k, v in _plan_key(args, delay).items())
-    enough = len(plan.get("seeds", [])) == args.trials
+    enough = len(plan.get("seeds", [])) == args.trials == len(data.get("trials", []))
     start = args.seed_start is None or plan.get("seeds", [None])[0] == args.seed_start
     return data if same and enough and start else None
 
@@ -85,7 +94,8 @@ def run_delay(args: argparse.Namespace, delay: int) -> dict:
     cmd = [sys.executable, "-m", "hato.cli.main", "eval", "sim", "--clock", "lockstep",
            "--delay", str(delay), "--checkpoint", str(args.checkpoint), "--task", args.task,
            "--trials", str(args.trials), "--aggregate", *args.aggregate, "--out", str(out),
-           "--quiet", *(["--seed-start", str(args.seed_start)] if args.seed_start else [])]
+           "--quiet", *(["--seed-start", str(args.seed_start)] if args.seed_start else []),
+           *(["--blend-steps", str(args.blend_steps)] if args.blend_steps is not None else [])]
     t0 = time.monotonic()
     subprocess.run(cmd, check=True)
     print(f"d={delay}: {time.monotonic() - t0:.0f} s", file=sys.stderr)
@@ -101,16 +111,29 @@ def success_by_delay(results: dict[int, dict]) -> dict[str, dict[str, int]]:
     return table
 
 
-def plot(table: dict[str, dict[str, int]], seeds: int, task: str, path: Path) -> None:
+def run_label(line: dict) -> str:
+    """A run's legend prefix: its horizon and blending, as its JSON line says them."""
+    parts = [f"H{line['horizon']}"] if "horizon" in line else []
+    if line.get("blend_steps"):
+        parts.append(f"blend {line['blend_steps']}")
+    return " ".join(parts)
+
+
+def plot(table: dict[str, dict[str, int]], seeds: int, task: str, path: Path,
+         label: str = "", compare: list[dict] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.2, 3.4))
-    for mode, by_d in table.items():
-        ds = sorted(int(d) for d in by_d)
-        ax.plot([100 * d for d in ds], [by_d[str(d)] / seeds for d in ds], "o-", label=mode)
+    fig, ax = plt.subplots(figsize=(5.6, 3.6))
+    runs = [(line["success_by_delay"], line["seeds"], run_label(line), "o--")
+            for line in compare or []] + [(table, seeds, label, "o-")]
+    for tab, n, name, style in runs:
+        for mode, by_d in tab.items():
+            ds = sorted(int(d) for d in by_d)
+            ax.plot([100 * d for d in ds], [by_d[str(d)] / n for d in ds], style,
+                    label=f"{name} {mode}".strip())
     ax.set_xlabel("chunk delay (ms at 10 Hz: d x 100)")
     ax.set_ylabel(f"success ({seeds} seeds)")
     ax.set_ylim(-0.03, 1.03)
@@ -134,6 +157,9 @@ def markdown(table: dict[str, dict[str, int]], delays: list[int], seeds: int) ->
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     args.checkpoint = args.checkpoint or default_checkpoint(args.task)
+    model = checkpoint.load(args.checkpoint).config.model
+    if args.default_aggregate is None:
+        args.default_aggregate = execution_mode(AUTO, model.prefix_steps)
     bad = [m for m in args.aggregate if m not in MODES]
     if bad or min(args.delays) < 1 or args.trials < 1:
         raise SystemExit(f"bench/latency.py: modes must be in {MODES} (got {bad}), delays and "
@@ -141,12 +167,15 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     results = {d: run_delay(args, d) for d in sorted(set(args.delays))}
     table = success_by_delay(results)
-    plot(table, args.trials, args.task, args.out / "latency.png")
     (args.out / "latency.md").write_text(markdown(table, sorted(results), args.trials))
     print(markdown(table, sorted(results), args.trials))
     line = {"success_by_delay": table, "seeds": args.trials,
             "default_aggregate": args.default_aggregate, "task": args.task,
+            "horizon": model.horizon, "blend_steps": (DEFAULT_BLEND_STEPS if args.blend_steps
+                                                       is None else args.blend_steps),
             "seed_list": results[min(results)]["plan"]["seeds"]}
+    compare = [json.loads(Path(f).read_text()) for f in args.compare]
+    plot(table, args.trials, args.task, args.out / "latency.png", run_label(line), compare)
     (args.out / "latency.json").write_text(json.dumps(line, indent=1))
     print(json.dumps(line))
     return 0

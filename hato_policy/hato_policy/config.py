@@ -64,6 +64,11 @@ class ModelConfig:
     mlp_out: int = 64
     resnet: ResNetConfig = field(default_factory=ResNetConfig)
     unet: UNetConfig = field(default_factory=UNetConfig)
+    # Committed-prefix conditioning: in training, the first 0..prefix_steps rows of each chunk
+    # are given clean (with a mask channel) and only the rest is learned, so the network learns
+    # to continue a plan already under way; deployed with ``inpaint``, each chunk continues the
+    # steps committed while it was computed. 0: off (the paper's policy, replacement inpainting).
+    prefix_steps: int = 0
 
     @property
     def crop_size(self) -> tuple[int, int]:
@@ -164,6 +169,9 @@ class PolicyConfig:
             raise ValueError("model.resnet.width and model.resnet.feature_dim must be positive")
         if m.obs_horizon < 1:
             raise ValueError("model.obs_horizon must be >= 1")
+        if isinstance(m.prefix_steps, bool) or not 0 <= m.prefix_steps < m.horizon:
+            raise ValueError(f"model.prefix_steps must be in 0..{m.horizon - 1} (below "
+                             f"model.horizon), got {m.prefix_steps!r}")
         if d.train_steps < 1:
             raise ValueError(f"diffusion.train_steps must be positive, got {d.train_steps}")
         check_sampling(d.sampler, d.inference_steps, d.train_steps)

@@ -98,7 +98,8 @@ class PolicyController:
                  rate_hz: float = rig.CONTROL_RATE_HZ, limits: Limits | None = None,
                  server_timeout: float = 1.0, exp_k: float = 0.01,
                  open_loop_steps: int | None = None, inpaint_extra: int = 1,
-                 safety_boxes: Mapping[str, SafetyBox | None] | None = None):
+                 safety_boxes: Mapping[str, SafetyBox | None] | None = None,
+                 blend_steps: int = 0):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"control rate must be positive, got {rate_hz}")
         if not (math.isfinite(server_timeout) and server_timeout > 0):
@@ -110,7 +111,7 @@ class PolicyController:
         self.server_timeout = float(server_timeout)
         self.inpaint_extra = int(inpaint_extra)
         self.ensemble = TemporalEnsemble(aggregate, horizon, rig.ACTION_DIM, exp_k,
-                                         open_loop_steps)
+                                         open_loop_steps, blend_steps=blend_steps)
         self.guard = ActionGuard(limits, self.period, safety_boxes)
         self.counters = ControlCounters()
         self.step = -1
@@ -126,12 +127,16 @@ class PolicyController:
     def horizon(self) -> int:
         return self.ensemble.horizon
 
-    def set_horizon(self, horizon: int) -> None:
-        """The server's checkpoint has another horizon: start over with it."""
-        if horizon != self.horizon:
+    def set_horizon(self, horizon: int, aggregate: str | None = None) -> None:
+        """The server's checkpoint has another horizon (or execution mode): start over with
+        it."""
+        aggregate = self.aggregate if aggregate is None else aggregate
+        if horizon != self.horizon or aggregate != self.aggregate:
             e = self.ensemble
-            self.ensemble = TemporalEnsemble(self.aggregate, horizon, rig.ACTION_DIM, e.exp_k,
-                                             min(e.open_loop_steps, horizon))
+            self.ensemble = TemporalEnsemble(aggregate, horizon, rig.ACTION_DIM, e.exp_k,
+                                             min(e.open_loop_steps, horizon),
+                                             blend_steps=e.blend_steps)
+            self.aggregate = aggregate
 
     def new_episode(self) -> None:
         """A reset of the rig: forget every chunk; hold until one from this episode arrives."""

@@ -15,6 +15,12 @@ Modes:
              on the committed steps (a chunk carries the plan's mean there, so adding it leaves
              the mean unchanged) and, beyond, average samples of one continuation rather than
              of motions started from different plans
+``auto`` (the deploy default) is the mode a checkpoint was trained for: inpaint for a policy
+trained to continue a committed prefix (``model.prefix_steps`` > 0), mean (the paper's) for any
+other.
+Blending (``blend_steps`` k > 0, any mode): when chunks join the ones being executed, the jump
+they make in the command is taken out and given back linearly over k steps, so a late chunk's
+plan is reached in a ramp from the last command instead of a step.
 With nothing covering t, the last executed action is repeated (``StepAction.source ==
 "repeat"``); before any chunk there is no action at all (``"none"``: the caller holds).
 """
@@ -27,9 +33,21 @@ from dataclasses import dataclass
 import numpy as np
 
 MODES = ("mean", "exp", "latest", "open_loop", "inpaint")
+AUTO = "auto"  # the checkpoint's own mode: see :func:`execution_mode`
 DEFAULT_EXP_K = 0.01
 DEFAULT_OPEN_LOOP_STEPS = 8
 DEFAULT_MAX_CHUNKS = 32  # the authors keep at most 32 predictions per step
+MAX_BLEND_STEPS = 64
+DEFAULT_BLEND_STEPS = 0  # the deploy default (policy node parameter blend_steps)
+
+
+def execution_mode(aggregate: str, prefix_steps: int) -> str:
+    """The concrete mode of ``aggregate`` for a policy trained with ``prefix_steps``."""
+    if aggregate == AUTO:
+        return "inpaint" if prefix_steps > 0 else "mean"
+    if aggregate not in MODES:
+        raise ValueError(f"aggregation mode must be {AUTO} or one of {MODES}, got {aggregate!r}")
+    return aggregate
 
 
 @dataclass
@@ -60,7 +78,7 @@ class TemporalEnsemble:
 
     def __init__(self, mode: str = "mean", horizon: int = 16, action_dim: int = 24,
                  exp_k: float = DEFAULT_EXP_K, open_loop_steps: int | None = None,
-                 max_chunks: int = DEFAULT_MAX_CHUNKS):
+                 max_chunks: int = DEFAULT_MAX_CHUNKS, blend_steps: int = 0):
         if mode not in MODES:
             raise ValueError(f"aggregation mode must be one of {MODES}, got {mode!r}")
         if horizon < 1 or action_dim < 1:
@@ -74,12 +92,15 @@ class TemporalEnsemble:
             raise ValueError(f"open_loop_steps must be in [1, {horizon}], got {open_loop_steps}")
         if max_chunks < 1:
             raise ValueError(f"max_chunks must be positive, got {max_chunks}")
+        if isinstance(blend_steps, bool) or not 0 <= int(blend_steps) <= MAX_BLEND_STEPS:
+            raise ValueError(f"blend_steps must be in 0..{MAX_BLEND_STEPS}, got {blend_steps!r}")
         self.mode = mode
         self.horizon = horizon
         self.action_dim = action_dim
         self.exp_k = float(exp_k)
         self.open_loop_steps = int(open_loop_steps)
         self.max_chunks = int(max_chunks)
+        self.blend_steps = int(blend_steps)
         self.reset()
 
     def reset(self) -> None:
@@ -90,6 +111,8 @@ class TemporalEnsemble:
         self._current: _Chunk | None = None  # open_loop: the chunk being executed
         self._switched_at = 0
         self._step = -1  # the last step asked for
+        self._used: set[int] = set()  # arrival orders of the chunks that have been executed
+        self._offsets: list[tuple[int, np.ndarray]] = []  # blending: (switch step, offset)
         self.received = 0
         self.ignored = 0  # chunks that arrived too late or too old to ever be used
 
@@ -133,8 +156,32 @@ class TemporalEnsemble:
                 return StepAction(None, "none", 0)
             return StepAction(self.last_action.copy(), "repeat", 0)
         a, used = self._combine(step, covering)
+        if self.blend_steps:
+            a = self._blend(step, a, covering)
+        self._used = {c.order for c in self._chunks} & (self._used | {c.order for c in covering})
         self.last_action = a.copy()
         return StepAction(a, "chunk", used)
+
+    def _blend(self, step: int, a: np.ndarray, covering: list[_Chunk]) -> np.ndarray:
+        """Blending: when chunks join the executed ones, the jump they make is taken out and
+        given back linearly over ``blend_steps`` steps, so the command stays continuous however
+        far a late chunk's plan is from the one being executed."""
+        k = self.blend_steps
+        self._offsets = [(s, o) for s, o in self._offsets if step - s < k]
+        joined = [c for c in covering if c.order not in self._used]
+        if joined and self.last_action is not None:
+            before = [c for c in covering if c.order in self._used]
+            ref = (self._combine(step, before)[0] + self._offset_at(step) if before
+                   else self.last_action)  # the plan without them, or the last command
+            self._offsets.append((step, ref - a - self._offset_at(step)))
+        return a + self._offset_at(step)
+
+    def _offset_at(self, step: int) -> np.ndarray:
+        k = self.blend_steps
+        out = np.zeros(self.action_dim)
+        for s, o in self._offsets:
+            out += o * max(0.0, 1.0 - (step - s + 1) / (k + 1))
+        return out
 
     def _combine(self, step: int, covering: list[_Chunk]) -> tuple[np.ndarray, int]:
         """The mode's action for ``step`` from the chunks covering it (oldest first), and how
@@ -170,7 +217,8 @@ class TemporalEnsemble:
             covering = [c for c in self._chunks if c.covers(s)]
             if not covering:
                 break
-            rows.append(self._combine(s, covering)[0])
+            rows.append(self._combine(s, covering)[0] + (self._offset_at(s) if self.blend_steps
+                                                         else 0.0))
         return np.array(rows).reshape(len(rows), self.action_dim)
 
     @property

@@ -77,6 +77,21 @@ class EvalPlan:
     delay_samples: list[int] = field(default_factory=list)  # lockstep: delays drawn per chunk
     sampler: str = ""  # the server's sampler and step count (empty, 0: the checkpoint's)
     inference_steps: int = 0
+    blend_steps: int = -1  # the policy node's chunk blending (-1: the node's default)
+    # checkpoint -> model.prefix_steps (how ``auto`` resolves; absent: 0, the mean)
+    prefix_steps: dict[str, int] = field(default_factory=dict)
+
+    def combos(self) -> list[tuple[str, str]]:
+        """(checkpoint, concrete aggregation mode) pairs, ``auto`` resolved per checkpoint."""
+        from hato_policy.ensemble import execution_mode
+
+        out: list[tuple[str, str]] = []
+        for c in self.checkpoints:
+            for a in self.aggregates:
+                pair = (c, execution_mode(a, self.prefix_steps.get(c, 0)))
+                if pair not in out:
+                    out.append(pair)
+        return out
 
 
 # --- seeds ------------------------------------------------------------------------------------
@@ -109,16 +124,16 @@ def choose_seeds(n: int, train_seeds: set[int], start: int | None = None,
 
 
 def checkpoint_info(path: str) -> tuple[list[int], str | None, tuple[list[str], tuple[int, int]],
-                                        tuple[int, int] | None]:
-    """(train_seeds, task, (obs_fields, image_size), recorded camera size or None) of a
-    checkpoint."""
+                                        tuple[int, int] | None, int]:
+    """(train_seeds, task, (obs_fields, image_size), recorded camera size or None,
+    prefix_steps) of a checkpoint."""
     from hato_policy.runner import PolicyRunner
 
     runner = PolicyRunner.from_checkpoint(path, device="cpu")
     sizes = {tuple(int(v) for v in hw) for hw in runner.source_image_size.values()}
     recorded = sizes.pop() if len(sizes) == 1 else None
     return ([int(s) for s in runner.train_seeds], runner.task,
-            (list(runner.obs_fields), tuple(runner.image_size)), recorded)
+            (list(runner.obs_fields), tuple(runner.image_size)), recorded, runner.prefix_steps)
 
 
 # --- one graph, many trials -------------------------------------------------------------------
@@ -150,7 +165,7 @@ class DeployGraph:
                                  record=bool(p.record), output_dir=p.record or "data/bags",
                                  clock="lockstep" if p.clock == "lockstep" else "real_time",
                                  latency_steps=p.delay, latency_samples=tuple(p.delay_samples),
-                                 sampler=p.sampler, inference_steps=p.inference_steps)
+                                 blend_steps=p.blend_steps, sampler=p.sampler, inference_steps=p.inference_steps)
         return roles.build("deploy", opts)
 
     def _camera_params(self) -> dict[str, Any]:
@@ -351,7 +366,7 @@ def run_eval(plan: EvalPlan, progress: bool = True) -> list[Trial]:
     out = Path(plan.out)
     out.mkdir(parents=True, exist_ok=True)
     trials: list[Trial] = []
-    combos = [(c, a) for c in plan.checkpoints for a in plan.aggregates]
+    combos = plan.combos()
     bar = _progress(len(combos) * len(plan.seeds), progress)
     for k, (ckpt, agg) in enumerate(combos):
         log_dir = out / "logs" / f"{k:02d}_{Path(ckpt).name}_{agg}"
@@ -483,19 +498,20 @@ def plot(plan: EvalPlan, trials: list[Trial], path: Path) -> None:
 
 # --- the command -------------------------------------------------------------------------------
 def eval_sim(args: argparse.Namespace) -> int:
-    from hato_policy.ensemble import MODES
+    from hato_policy.ensemble import AUTO, MODES
 
     for a in args.aggregate:
-        if a not in MODES:
-            raise ValueError(f"--aggregate {a!r}: modes are {', '.join(MODES)}")
+        if a != AUTO and a not in MODES:
+            raise ValueError(f"--aggregate {a!r}: modes are {AUTO}, {', '.join(MODES)}")
     if args.clock not in CLOCKS:
         raise ValueError(f"--clock must be one of {CLOCKS}")
     train: dict[str, list[int]] = {}
     fields: dict[str, tuple[list[str], tuple[int, int]]] = {}
     render: dict[str, tuple[int, int]] = {}
     union: set[int] = set()
+    prefix_steps: dict[str, int] = {}
     for c in args.checkpoint:
-        seeds, task, fields[c], recorded = checkpoint_info(c)
+        seeds, task, fields[c], recorded, prefix_steps[c] = checkpoint_info(c)
         if args.render_size:
             render[c] = (int(args.render_size[0]), int(args.render_size[1]))
         elif recorded:
@@ -519,7 +535,8 @@ def eval_sim(args: argparse.Namespace) -> int:
                     args.clock, args.record or "", args.time_limit or 0.0, args.server,
                     args.device, args.out or f"eval/{args.task}", train, fields, render,
                     args.thumb or "", delay, samples, args.sampler or "",
-                    args.inference_steps or 0)
+                    args.inference_steps or 0, -1 if args.blend_steps is None
+                    else args.blend_steps, prefix_steps)
     # The deploy graph is the evaluation's own: a ROS domain no other hato graph on this machine
     # holds (collections, demos, tests, another evaluation), so trials never hear each other.
     from hato.collect import claim_domain
@@ -582,8 +599,12 @@ def register_eval_sim(sub: argparse._SubParsersAction) -> None:
                    help="the server's denoising sampler (default: the checkpoint's)")
     p.add_argument("--inference-steps", type=int, metavar="N",
                    help="the server's denoising steps (default: the checkpoint's)")
-    p.add_argument("--aggregate", nargs="+", default=["mean"],
-                   help="one or more of mean, exp, latest, open_loop, inpaint")
+    p.add_argument("--aggregate", nargs="+", default=["auto"],
+                   help="one or more of auto (the checkpoint's: inpaint for a policy trained "
+                   "with a committed prefix, else mean), mean, exp, latest, open_loop, inpaint")
+    p.add_argument("--blend-steps", type=int, metavar="K",
+                   help="the policy node's blending: a chunk's jump from the executed plan is "
+                   "given back over K steps (0: off; default: the node's)")
     p.add_argument("--record", metavar="DIR", help="record each trial as a bag in DIR")
     p.add_argument("--seed-start", type=int, help="seeds start, start+1, ... (default: from "
                    f"{DEFAULT_SEED_START}, skipping the training seeds)")

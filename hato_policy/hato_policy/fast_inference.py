@@ -82,7 +82,7 @@ def export(policy: nn.Module, obs: Mapping[str, torch.Tensor], out: Path) -> Non
     args = tuple(obs[f].contiguous() for f in fields)
     with torch.no_grad():
         cond = policy.encoder(dict(obs))
-        x = torch.zeros(cond.shape[0], policy.horizon, policy.action_dim)
+        x = torch.zeros(cond.shape[0], policy.horizon, policy.unet.in_dim)
         t = torch.zeros(cond.shape[0], dtype=torch.long)
     tmp = Path(tempfile.mkdtemp(prefix=".export-", dir=out.parent))
     try:
@@ -182,7 +182,7 @@ class OnnxPolicy:
         try:
             with torch.no_grad():
                 cond = self.policy.encoder(dict(obs))
-                x = torch.randn(cond.shape[0], self.policy.horizon, self.policy.action_dim,
+                x = torch.randn(cond.shape[0], self.policy.horizon, self.policy.unet.in_dim,
                                 generator=torch.Generator().manual_seed(0))
                 t = torch.full((cond.shape[0],), 50, dtype=torch.long)
                 ref = self.policy.unet(x, t, cond)

@@ -200,6 +200,7 @@ class InferenceServer(Node):
             "obs_fields": ",".join(self.spec.fields),
             "image_size": f"{self.spec.image_size[0]}x{self.spec.image_size[1]}",
             "horizon": int(self.runner.horizon), "action_dim": int(self.runner.action_dim),
+            "prefix_steps": int(getattr(self.runner, "prefix_steps", 0)),
             "control_rate_hz": float(getattr(self.runner, "control_rate_hz",
                                              rig.CONTROL_RATE_HZ)),
             "rate_hz": s["rate_hz"], "latency_mean_s": s["latency_mean_s"],

@@ -1,6 +1,6 @@
 """policy_node: the robot side of a deployed policy.
 
-    python -m hato_policy.policy_node --ros-args -p aggregate:=mean            # asynchronous
+    python -m hato_policy.policy_node                                          # asynchronous
     python -m hato_policy.policy_node --ros-args -p mode:=sync -p checkpoint:=DIR  # debugging
 
 At ``rate_hz`` (10, the paper's) it takes the newest rig readings (the recorder's topics), picks
@@ -13,7 +13,8 @@ the box (``safety_box_mode``: clip | refuse, as the IK controller's), counted on
 and logged. Joint targets go to the arms and hands at ``command_rate_hz``,
 interpolated between successive steps, so the drivers' and the sim's watchdogs always see a live
 stream. In ``mode:=sync`` the model runs here, once per step, and no server is needed.
-The observation spec comes from the server's latched status (async) or the checkpoint (sync).
+The observation spec comes from the server's latched status (async) or the checkpoint (sync),
+and so does ``aggregate:=auto``'s mode (inpaint for a prefix-trained checkpoint, else mean).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from hato.graph import Node, Parameter, ParameterDescriptor, convert
 from hato.graph.msgs import get_message
 from hato_policy import observation as ob
 from hato_policy.control import EXECUTING, REPEATING, LockstepDelay, PolicyController
-from hato_policy.ensemble import MODES
+from hato_policy.ensemble import AUTO, DEFAULT_BLEND_STEPS, MODES, execution_mode
 from hato_policy.inference_server import status_msg, status_values
 from hato_policy.safety import Limits
 from hato_policy.serving import load_runner
@@ -61,7 +62,9 @@ class PolicyNode(Node):
         p = self._param
         self.mode = p("mode", "async", "async: a separate inference server | sync: the model "
                       "runs in this node, once per step (debugging)")
-        aggregate = p("aggregate", "mean", f"temporal ensemble: one of {list(MODES)}")
+        self.aggregate = aggregate = p(
+            "aggregate", AUTO, f"temporal ensemble: one of {list(MODES)}, or {AUTO}: the "
+            "checkpoint's (inpaint for a policy trained with a committed prefix, else mean)")
         checkpoint = p("checkpoint", "", "checkpoint directory (sync mode)")
         device = p("device", "auto", "torch device in sync mode")
         threads = int(p("threads", 0, "torch CPU threads in sync mode (0: half the cores)"))
@@ -76,6 +79,9 @@ class PolicyNode(Node):
         exp_k = float(p("exp_k", 0.01, "exp aggregation: weight exp(-k * i), i = 0 oldest"))
         open_loop = int(p("open_loop_steps", 8, "open_loop: steps executed per chunk"))
         extra = int(p("inpaint_extra_steps", 1, "inpaint: prefix = latency in steps + this"))
+        blend = int(p("blend_steps", DEFAULT_BLEND_STEPS, "a chunk's jump from the plan being "
+                      "executed is taken out and given back linearly over this many control "
+                      "steps, so a late chunk does not jerk the rig (0: off)"))
         self.lockstep = bool(p("lockstep", False, "answer every tick of the sim bridge's "
                                "lockstep clock (use with use_sim_time)"))
         latency = int(p("lockstep_latency_steps", 1, "lockstep: a chunk is used this many "
@@ -94,8 +100,9 @@ class PolicyNode(Node):
         boxes = self._safety_boxes()
         if self.mode not in ("async", "sync"):
             raise ValueError(f"parameter mode must be async or sync, got {self.mode!r}")
-        if aggregate not in MODES:
-            raise ValueError(f"parameter aggregate must be one of {MODES}, got {aggregate!r}")
+        if aggregate != AUTO and aggregate not in MODES:
+            raise ValueError(f"parameter aggregate must be {AUTO} or one of {MODES}, got "
+                             f"{aggregate!r}")
         try:
             self.delay = LockstepDelay(latency, tuple(int(d) for d in samples or ()))
         except ValueError as e:
@@ -110,11 +117,13 @@ class PolicyNode(Node):
         if self.mode == "sync" and self.runner is None:
             self.runner = load_runner(checkpoint, device, threads)
         self.spec: ob.ObservationSpec | None = None
-        horizon = 16
+        horizon, prefix_steps = 16, 0  # async: until the server says its checkpoint's
         if self.runner is not None:
             self.spec, horizon = ob.ObservationSpec.of(self.runner), int(self.runner.horizon)
-        self.core = PolicyController(aggregate, horizon, self.rate_hz, limits, server_timeout,
-                                     exp_k, min(open_loop, horizon), extra, boxes)
+            prefix_steps = int(getattr(self.runner, "prefix_steps", 0))
+        self.core = PolicyController(execution_mode(aggregate, prefix_steps), horizon,
+                                     self.rate_hz, limits, server_timeout,
+                                     exp_k, min(open_loop, horizon), extra, boxes, blend)
         self.readings = ob.RigReadings()
         self._images: dict[str, tuple[float, Any]] = {}  # raw image messages, decoded on use
         self._raw: dict[str, tuple[float, Any, Any, str]] = {}  # newest state messages
@@ -253,15 +262,16 @@ class PolicyNode(Node):
             h, w = (int(x) for x in v["image_size"].split("x"))
             spec = ob.ObservationSpec(tuple(filter(None, v["obs_fields"].split(","))), (h, w))
             horizon = int(v["horizon"])
+            mode = execution_mode(self.aggregate, int(v.get("prefix_steps", 0)))
         except (KeyError, ValueError) as e:
             self._say(f"server status unreadable: {e}")
             return
-        if spec != self.spec:
+        if spec != self.spec or mode != self.core.aggregate:
             self.spec = spec
-            self.core.set_horizon(horizon)
+            self.core.set_horizon(horizon, mode)
             self.get_logger().info(f"server {v.get('checkpoint', '?')} on "
                                    f"{v.get('device', '?')}: fields {list(spec.fields)}, images "
-                                   f"{spec.image_size}, horizon {horizon}")
+                                   f"{spec.image_size}, horizon {horizon}, {mode} aggregation")
 
     def on_chunk(self, msg: Any) -> None:
         if self.mode != "async":

@@ -43,6 +43,7 @@ class PolicyRunner:
         m = self.config.model
         self.horizon: int = m.horizon
         self.action_dim: int = m.action_dim
+        self.prefix_steps: int = m.prefix_steps  # > 0: trained to continue a committed prefix
         self.obs_fields: list[str] = m.obs_fields()
         layout = ckpt.dataset
         self.image_size: tuple[int, int] = tuple(int(v) for v in layout["image_size"])

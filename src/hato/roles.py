@@ -72,12 +72,13 @@ class RoleOptions:
     output_dir: str = "data/bags"
     checkpoint: str = ""
     server: str = "local"  # local | remote | none (the model in the policy node, synchronous)
-    aggregate: str = "mean"
+    aggregate: str = "auto"  # the checkpoint's mode (hato_policy.ensemble.execution_mode)
     device: str = "auto"
     # lockstep only: each chunk used this many control steps after its observation, or a delay
     # drawn per chunk from latency_samples (steps; a measured distribution)
     latency_steps: int = 1
     latency_samples: tuple[int, ...] = ()
+    blend_steps: int = -1  # the policy node's chunk blending (steps; -1: the node's default)
     sampler: str = ""  # the server's denoising sampler (empty: the checkpoint's)
     inference_steps: int = 0  # the server's denoising steps (0: the checkpoint's)
     view: bool = False  # add the browser viewer
@@ -193,6 +194,8 @@ def policy_nodes(o: RoleOptions) -> list[NodeSpec]:
         raise ValueError(f"server must be one of {SERVERS}, got {o.server!r}")
     params: dict[str, Any] = {"aggregate": o.aggregate, **_time(o), **_lockstep(o),
                               **_latency(o)}
+    if o.blend_steps >= 0:
+        params["blend_steps"] = int(o.blend_steps)
     if o.server == "none":
         _need_checkpoint(o, "deploy")
         if _latency(o):

@@ -12,8 +12,8 @@ from hato.data import synthetic
 # Two cores shared with other work: one intra-op thread avoids oversubscription stalls.
 torch.set_num_threads(1)
 
-TINY = [
-    "model.image_size=[24,32]", "model.resnet.width=4", "model.resnet.feature_dim=8",
+TINY = [  # the paper's 16-action chunks: the tests' hand-computed shapes
+    "model.horizon=16", "model.image_size=[24,32]", "model.resnet.width=4", "model.resnet.feature_dim=8",
     "model.mlp_hidden=32", "model.mlp_out=16", "model.unet.dims=[16,32]",
     "model.unet.step_embed_dim=16", "train.batch_size=16", "train.warmup_steps=5",
     "train.eval_every=1000", "train.eval_samples=32", "train.num_workers=0",

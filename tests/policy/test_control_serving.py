@@ -217,3 +217,11 @@ def test_a_failing_prediction_is_counted_and_the_worker_goes_on():
         w.stop()
     assert errors == ["observation field touch missing"] and published == [2]
     assert w.failures == 1
+
+
+def test_a_new_horizon_or_mode_from_the_server_keeps_the_nodes_blending():
+    core = PolicyController("mean", 16, blend_steps=8)
+    assert core.ensemble.blend_steps == 8
+    core.set_horizon(24, "inpaint")
+    assert (core.horizon, core.aggregate, core.ensemble.mode) == (24, "inpaint", "inpaint")
+    assert core.ensemble.blend_steps == 8

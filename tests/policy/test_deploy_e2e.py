@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from hato import rig, topics
+from hato_policy import checkpoint
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -98,7 +99,8 @@ def test_a_trained_checkpoint_drives_the_sim_through_the_deploy_graph(graph_doma
     assert executing(), text
     assert len(got["chunks"]) >= 3, text
     c = got["chunks"][-1]
-    assert (c.horizon, c.action_dim) == (16, rig.ACTION_DIM)
+    horizon = checkpoint.load(tiny_checkpoint).config.model.horizon  # the preset's
+    assert (c.horizon, c.action_dim) == (horizon, rig.ACTION_DIM)
     assert prefixed(), "inpaint sent no committed prefix"
     # the sim bridge followed the policy's commands: the measured arm is where they point
     names = rig.arm_joint_names("left")

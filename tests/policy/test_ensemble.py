@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hato_policy.ensemble import TemporalEnsemble
+from hato_policy.ensemble import TemporalEnsemble, execution_mode
 
 
 def chunk(*values: float) -> np.ndarray:
@@ -182,3 +182,57 @@ def test_parameters_are_checked_and_time_cannot_go_backwards():
         ens.action(2)
     ens.reset()
     assert ens.action(0).source == "none"
+
+
+def test_auto_is_inpaint_for_a_prefix_trained_policy_and_the_mean_for_any_other():
+    assert execution_mode("auto", 10) == "inpaint"
+    assert execution_mode("auto", 0) == "mean"
+    assert execution_mode("exp", 10) == "exp"  # a mode asked for is kept
+    with pytest.raises(ValueError, match="auto or one of"):
+        execution_mode("median", 0)
+
+
+def test_blending_gives_a_late_chunks_jump_back_over_blend_steps():
+    """No overlap (a chunk every 4 steps, used on arrival): the new plan is reached in a ramp
+    from the last command, not in one jump."""
+    ens = TemporalEnsemble("mean", horizon=4, action_dim=1, blend_steps=3)
+    ens.add(0, chunk(0, 0, 0, 0))
+    assert run(ens, range(4)) == [0, 0, 0, 0]
+    ens.add(4, chunk(1, 1, 1, 1))
+    assert run(ens, range(4, 8)) == pytest.approx([0.25, 0.5, 0.75, 1.0])
+    plain = TemporalEnsemble("mean", horizon=4, action_dim=1)
+    plain.add(0, chunk(0, 0, 0, 0))
+    plain.add(4, chunk(1, 1, 1, 1))
+    assert run(plain, range(8)) == [0, 0, 0, 0, 1, 1, 1, 1]  # blend_steps 0: as before
+
+
+def test_blending_follows_a_moving_plan_and_takes_out_only_the_jump():
+    """A chunk that agrees with the executed plan changes nothing; one offset by 0.4 from it
+    joins the mean (which moves 0.2) through a ramp, while the plan's own slope goes on."""
+    ens = TemporalEnsemble("mean", horizon=6, action_dim=1, blend_steps=1)
+    ens.add(0, chunk(0, 1, 2, 3, 4, 5))
+    assert run(ens, [0, 1]) == [0, 1]
+    ens.add(2, chunk(2, 3, 4, 5))  # the same plan: no jump
+    assert run(ens, [2]) == [2]
+    ens.add(3, chunk(3.4, 4.4, 5.4))  # 0.4 above it: the mean of three moves 0.4 / 3
+    got = run(ens, [3, 4, 5])
+    assert got[0] == pytest.approx(3 + 0.4 / 3 / 2)  # half of the jump at once (k = 1)
+    assert got[1:] == pytest.approx([4 + 0.4 / 3, 5 + 0.4 / 3])  # then the new mean
+
+
+def test_blending_is_part_of_the_committed_plan_and_reset_forgets_it():
+    ens = TemporalEnsemble("inpaint", horizon=4, action_dim=1, blend_steps=3)
+    ens.add(0, chunk(0, 0, 0, 0))
+    run(ens, range(4))
+    ens.add(4, chunk(1, 1, 1, 1))
+    run(ens, [4])
+    assert ens.committed(5, 3)[:, 0] == pytest.approx([0.5, 0.75, 1.0])  # what will be sent
+    ens.reset()
+    ens.add(0, chunk(1, 1))
+    assert run(ens, [0]) == [1]  # no ramp from the last episode's command
+
+
+@pytest.mark.parametrize("bad", [-1, 65, True])
+def test_blend_steps_out_of_range_is_refused(bad):
+    with pytest.raises(ValueError, match="blend_steps must be in 0..64"):
+        TemporalEnsemble("mean", horizon=4, action_dim=1, blend_steps=bad)

@@ -78,3 +78,10 @@ def test_the_sim_renders_at_the_size_the_training_images_were_recorded_at():
     plan.render_size = {}  # an older checkpoint: the network size
     params = DeployGraph(plan, "ck", "mean", Path("logs"))._camera_params()
     assert (params["camera_height"], params["camera_width"]) == (64, 80)
+
+
+def test_auto_resolves_per_checkpoint_and_each_mode_runs_once():
+    plan = EvalPlan(["old", "new"], ["auto", "mean", "inpaint"], "slippery_handover", [1],
+                    prefix_steps={"new": 10})
+    assert plan.combos() == [("old", "mean"), ("old", "inpaint"), ("new", "inpaint"),
+                             ("new", "mean")]

@@ -11,7 +11,7 @@ from hato_policy.runner import PolicyRunner
 
 from hato_policy import fast_inference
 
-from .test_sampling import fresh_checkpoint  # noqa: F401 - a fixture
+from .test_sampling import fresh_checkpoint, save_fresh_checkpoint  # noqa: F401 - a fixture
 
 pytest.importorskip("onnxruntime")
 
@@ -94,3 +94,26 @@ def test_prune_keeps_the_most_recently_used_exports(tmp_path):
     (tmp_path / ".export-x").mkdir()  # an export under way is not an entry
     fast_inference.prune(tmp_path, keep=2)
     assert sorted(p.name for p in tmp_path.iterdir()) == [".export-x", "k3", "k4"]
+
+
+@pytest.fixture(scope="module")
+def prefix_runners(mapped_dataset, cache, tmp_path_factory):
+    """The torch and ONNX runners of a prefix-conditioned checkpoint (initial weights)."""
+    path = save_fresh_checkpoint(tmp_path_factory.mktemp("prefix"), mapped_dataset,
+                                 "model.prefix_steps=6")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HATO_ONNX_CACHE", str(cache))
+        fast = PolicyRunner.from_checkpoint(path, backend="onnx")
+    return PolicyRunner.from_checkpoint(path), fast
+
+
+@pytest.mark.parametrize("d", [0, 3, 9])
+def test_onnx_gives_the_torch_chunk_of_a_prefix_conditioned_policy(prefix_runners, d):
+    ref, fast = prefix_runners
+    assert fast.backend == "onnx" and fast.backend_note == ""
+    obs = ref.zero_observation()
+    prefix = ref.predict(obs, seed=0)[:d] + 0.01 if d else None
+    a, b = ref.predict(obs, prefix=prefix, seed=9), fast.predict(obs, prefix=prefix, seed=9)
+    np.testing.assert_allclose(b, a, rtol=0, atol=ATOL)
+    if d:
+        np.testing.assert_array_equal(b[:d], prefix)

@@ -114,3 +114,49 @@ def test_the_deploy_role_passes_sampler_overrides_to_the_server():
     assert "sampler" not in plain and "inference_steps" not in plain
     with pytest.raises(ValueError, match="inference_steps"):
         _deploy(inference_steps=-1)
+
+
+def test_the_deploy_role_passes_blending_to_the_policy_node_only_when_asked():
+    assert _deploy(blend_steps=8)["policy_node"]["blend_steps"] == 8
+    assert _deploy(blend_steps=0)["policy_node"]["blend_steps"] == 0  # off, asked for
+    assert "blend_steps" not in _deploy()["policy_node"]  # the node's default
+
+
+def _latency_bench():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("latency_bench", "bench/latency.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench
+
+
+def test_the_sweeps_plot_draws_earlier_runs_beside_this_one(tmp_path):
+    bench = _latency_bench()
+    before = {"success_by_delay": {"mean": {"1": 20, "5": 10}}, "seeds": 20, "horizon": 16,
+              "blend_steps": 0}
+    assert bench.run_label(before) == "H16"
+    assert bench.run_label({**before, "blend_steps": 8}) == "H16 blend 8"
+    path = tmp_path / "latency.png"
+    bench.plot({"mean": {"1": 19, "5": 17}}, 20, "slippery_handover", path, "H24", [before])
+    assert path.stat().st_size > 1000
+
+
+def test_the_sweep_reuses_a_delay_measured_with_the_same_plan(tmp_path):
+    """The cache key must match what hato eval sim writes into trials.json."""
+    from dataclasses import asdict
+
+    bench = _latency_bench()
+    args = bench.parse_args(["--checkpoint", "ck", "--aggregate", "mean", "--trials", "2",
+                             "--out", str(tmp_path)])
+    plan = EvalPlan(["ck"], ["mean"], "slippery_handover", [10000, 10001], clock="lockstep",
+                    delay=5)
+    trials = [{"seed": 10000}]
+    f = tmp_path / "trials.json"
+    f.write_text(json.dumps({"plan": asdict(plan), "summary": [], "trials": trials}))
+    assert bench._cached(args, 5, tmp_path) is None  # stopped after one trial of two
+    f.write_text(json.dumps({"plan": asdict(plan), "summary": [], "trials": trials * 2}))
+    assert bench._cached(args, 5, tmp_path) is not None
+    assert bench._cached(args, 8, tmp_path) is None  # another delay
+    args.blend_steps = 8
+    assert bench._cached(args, 5, tmp_path) is None  # another blending

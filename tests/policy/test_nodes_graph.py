@@ -27,8 +27,9 @@ class DriftRunner:
     train_seeds: list[int] = []
     task = None
 
-    def __init__(self, delay: float = 0.05, bad_every: int = 0):
+    def __init__(self, delay: float = 0.05, bad_every: int = 0, prefix_steps: int = 0):
         self.delay, self.bad_every, self.calls, self.prefixes = delay, bad_every, 0, []
+        self.prefix_steps = prefix_steps  # > 0: a checkpoint trained with a committed prefix
 
     def predict(self, obs, prefix=None, seed=None):
         assert obs["rgb_head"].shape == (24, 32, 3)
@@ -75,11 +76,14 @@ def _spin(ex, pred, timeout):
     return False
 
 
-@pytest.mark.parametrize("aggregate", ["mean", "inpaint"])
-def test_chunks_become_checked_commands_that_move_the_simulated_arms(graph_context, aggregate):
+@pytest.mark.parametrize("aggregate, prefix_steps, mode", [
+    ("mean", 0, "mean"), ("inpaint", 0, "inpaint"),
+    ("auto", 0, "mean"), ("auto", 10, "inpaint")])  # auto: the server's checkpoint says
+def test_chunks_become_checked_commands_that_move_the_simulated_arms(graph_context, aggregate,
+                                                                      prefix_steps, mode):
     from hato_policy.control import EXECUTING
 
-    runner = DriftRunner(bad_every=4)
+    runner = DriftRunner(bad_every=4, prefix_steps=prefix_steps)
     sim, server, policy = _graph(runner, aggregate)
     probe = get_message("sensor_msgs/msg/JointState")
     got = {"cmd": [], "action": []}
@@ -110,8 +114,11 @@ def test_chunks_become_checked_commands_that_move_the_simulated_arms(graph_conte
     a = np.array([m.data for m in got["action"]])
     assert np.all(np.isfinite(a))
     assert np.abs(np.diff(a[:, SL["left_arm"]], axis=0)).max() <= 1.5 * 0.1 + 1e-6
-    if aggregate == "inpaint":
+    assert policy.core.aggregate == mode
+    if mode == "inpaint":
         assert runner.prefixes and max(runner.prefixes) >= 1
+    else:
+        assert not runner.prefixes
 
 
 def test_without_a_server_the_rig_holds_and_says_so(graph_context):

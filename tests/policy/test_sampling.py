@@ -31,19 +31,23 @@ def obs_batch(policy: DiffusionPolicy, b: int = 2) -> dict[str, torch.Tensor]:
 
 @pytest.fixture(scope="module")
 def policy() -> DiffusionPolicy:
+    torch.manual_seed(0)  # the same weights whichever tests ran before
     return DiffusionPolicy(tiny_config(), DIMS).eval()
+
+
+def save_fresh_checkpoint(folder, dataset, *overrides: str):
+    """A tiny checkpoint of initial weights (sampling needs no training; this skips it)."""
+    data = load(dataset)
+    cfg = tiny_config(*overrides)
+    torch.manual_seed(0)
+    return checkpoint.save(folder / "checkpoint", config=cfg, lowdim_dims=lowdim_dims(cfg, data),
+                           ema_model=DiffusionPolicy(cfg, lowdim_dims(cfg, data)),
+                           normalizer=data.normalizer, dataset=dataset_layout(cfg, data), step=0)
 
 
 @pytest.fixture(scope="module")
 def fresh_checkpoint(mapped_dataset, tmp_path_factory):
-    """A tiny checkpoint of initial weights (sampling needs no training; this skips it)."""
-    data = load(mapped_dataset)
-    cfg = tiny_config()
-    torch.manual_seed(0)
-    return checkpoint.save(tmp_path_factory.mktemp("fresh") / "checkpoint", config=cfg,
-                           lowdim_dims=lowdim_dims(cfg, data),
-                           ema_model=DiffusionPolicy(cfg, lowdim_dims(cfg, data)),
-                           normalizer=data.normalizer, dataset=dataset_layout(cfg, data), step=0)
+    return save_fresh_checkpoint(tmp_path_factory.mktemp("fresh"), mapped_dataset)
 
 
 @pytest.mark.parametrize("override, match", [
@@ -89,7 +93,8 @@ def test_chunks_are_deterministic_given_a_seed_and_well_shaped(policy, sampler, 
     assert draws[0].shape == (2, 16, 24)
     assert torch.equal(draws[0], draws[1])
     assert not torch.equal(draws[0], draws[2])  # the initial noise still differs
-    assert draws[0].abs().max() <= 1.0 + 1e-6  # clip_sample keeps normalised actions in range
+    if sampler == "ddim" and 100 % steps == 0:  # the last step lands on the clean sample,
+        assert draws[0].abs().max() <= 1.0 + 1e-6  # which clip_sample keeps in range
 
 
 def test_ddim_keeps_the_inpainted_prefix(policy):

@@ -47,6 +47,12 @@ def make_sample_scheduler(cfg: PolicyConfig, sampler: str, steps: int
     return sched
 
 
+# Samples trained without a prefix by a prefix-conditioned policy: with lengths uniform in
+# 0..prefix_steps, row 0 would be learned from 1 sample in prefix_steps + 1 (and was: a
+# checkpoint trained so lost the handover even without a prefix).
+FREE_FRACTION = 0.5
+
+
 class SchedulerSteps:
     """A diffusers scheduler behind :class:`DdimSteps`' interface (DDPM: its steps draw noise)."""
 
@@ -81,9 +87,11 @@ class DiffusionPolicy(nn.Module):
         self.encoder = ObservationEncoder(
             {f: int(lowdim_dims[f]) for f in m.lowdim_inputs}, m.cameras, m.use_depth,
             m.crop_size, m.mlp_hidden, m.mlp_out, m.resnet.width, m.resnet.feature_dim)
+        self.prefix_steps = int(m.prefix_steps)
         self.unet = ConditionalUnet1D(
             m.action_dim, self.encoder.feature_dim * m.obs_horizon, m.unet.dims,
-            m.unet.kernel_size, m.unet.n_groups, m.unet.step_embed_dim)
+            m.unet.kernel_size, m.unet.n_groups, m.unet.step_embed_dim,
+            in_dim=m.action_dim + 1 if self.prefix_steps else None)
         self.noise_scheduler = make_scheduler(cfg)
         self.set_sampling(cfg.diffusion.sampler, cfg.diffusion.inference_steps)
 
@@ -97,7 +105,12 @@ class DiffusionPolicy(nn.Module):
         self.sampler, self.inference_steps = str(sampler), int(steps)
 
     def forward(self, batch: Mapping[str, object]) -> torch.Tensor:
-        """batch: {"obs": {field: (B, To, ...)}, "action": (B, T, A)} -> scalar loss"""
+        """batch: {"obs": {field: (B, To, ...)}, "action": (B, T, A)} -> scalar loss
+
+        A prefix-conditioned policy sees each chunk's first 1..prefix_steps rows clean (drawn
+        per sample) and learns the other rows only; a ``FREE_FRACTION`` of the samples has no
+        prefix, so the first rows, which a prefix hides, are learned as often as the others.
+        """
         action = batch["action"]
         assert isinstance(action, torch.Tensor)
         cond = self.encoder(batch["obs"])
@@ -105,9 +118,16 @@ class DiffusionPolicy(nn.Module):
         t = torch.randint(0, self.noise_scheduler.config.num_train_timesteps,
                           (action.shape[0],), device=action.device)
         noisy = self.noise_scheduler.add_noise(action, noise, t)
-        pred = self.unet(noisy, t, cond)
         target = noise if self.cfg.diffusion.prediction_type == "epsilon" else action
-        return F.mse_loss(pred, target)
+        if not self.prefix_steps:
+            return F.mse_loss(self.unet(noisy, t, cond), target)
+        b = action.shape[0]
+        lengths = torch.randint(1, self.prefix_steps + 1, (b,), device=action.device)
+        lengths[torch.rand(b, device=action.device) < FREE_FRACTION] = 0
+        mask = committed_mask(lengths, self.horizon, action.dtype)
+        x = torch.cat([mask * action + (1 - mask) * noisy, mask], dim=-1)
+        free = (1 - mask).expand_as(action)
+        return ((self.unet(x, t, cond) - target) ** 2 * free).sum() / free.sum()
 
     @torch.no_grad()
     def sample(self, obs: Mapping[str, torch.Tensor], prefix: torch.Tensor | None = None,
@@ -126,8 +146,10 @@ class DiffusionPolicy(nn.Module):
         """cond: (B, cond_dim) encoded observations -> (B, T, A) normalised; ``net`` stands in
         for the U-Net (another backend of the same weights).
 
-        With a prefix, before every denoising step the first d actions are overwritten with the
-        prefix noised to that step's level, and after the last step with the prefix itself.
+        With a prefix, a prefix-conditioned policy is given it clean, with its mask, at every
+        denoising step (the first ``prefix_steps`` rows of a longer one); otherwise the first d
+        actions are overwritten with the prefix noised to that step's level (replacement
+        inpainting). After the last step the chunk starts with the prefix itself.
         """
         net = self.unet if net is None else net
         b = cond.shape[0]
@@ -138,15 +160,25 @@ class DiffusionPolicy(nn.Module):
                                    or not 0 <= d < self.horizon):
             raise ValueError(f"prefix must be (B, 0..{self.horizon - 1}, {self.action_dim}), "
                              f"got {tuple(prefix.shape)}")
+        given = min(d, self.prefix_steps)
+        mask = committed_mask(torch.full((b,), given, device=x.device), self.horizon, x.dtype)
         steps = self.sample_steps
         for i, t in enumerate(steps.timesteps):
-            if d:
+            if given:
+                x[:, :given] = prefix[:, :given]
+            elif d:
                 eps = torch.randn(prefix.shape, generator=generator, device=x.device,
                                   dtype=x.dtype)
                 x[:, :d] = steps.add_noise(prefix, eps, t.reshape(1))
             tt = torch.full((b,), int(t), device=x.device, dtype=torch.long)
-            out = net(x, tt, cond)
+            out = net(torch.cat([x, mask], dim=-1) if self.prefix_steps else x, tt, cond)
             x = steps.step(i, out, x, generator)
         if d:
             x[:, :d] = prefix
         return x
+
+
+def committed_mask(lengths: torch.Tensor, horizon: int, dtype: torch.dtype) -> torch.Tensor:
+    """(B,) committed-prefix lengths -> (B, horizon, 1): 1 on each chunk's committed rows."""
+    rows = torch.arange(horizon, device=lengths.device)
+    return (rows[None, :] < lengths[:, None]).to(dtype)[..., None]

@@ -34,13 +34,17 @@ class ConditionalResidualBlock1D(nn.Module):
 
 class ConditionalUnet1D(nn.Module):
     def __init__(self, action_dim: int, cond_dim: int, dims: Sequence[int] = (256, 512, 1024),
-                 kernel_size: int = 5, n_groups: int = 8, step_embed_dim: int = 128) -> None:
+                 kernel_size: int = 5, n_groups: int = 8, step_embed_dim: int = 128,
+                 in_dim: int | None = None) -> None:
+        """``in_dim``: input channels per step when more than the action (the committed-row
+        mask of a prefix-conditioned policy); the output is always ``action_dim``."""
         super().__init__()
+        self.in_dim = action_dim if in_dim is None else int(in_dim)
         self.step_encoder = nn.Sequential(
             SinusoidalPosEmb(step_embed_dim), nn.Linear(step_embed_dim, 4 * step_embed_dim),
             nn.Mish(), nn.Linear(4 * step_embed_dim, step_embed_dim))
         c = step_embed_dim + cond_dim
-        chans = [action_dim, *dims]
+        chans = [self.in_dim, *dims]
         pairs = list(zip(chans[:-1], chans[1:], strict=True))
 
         def block(i: int, o: int) -> ConditionalResidualBlock1D:
@@ -60,7 +64,7 @@ class ConditionalUnet1D(nn.Module):
 
     def forward(self, x: torch.Tensor, timestep: torch.Tensor, global_cond: torch.Tensor
                 ) -> torch.Tensor:
-        """x: (B, T, action_dim), timestep: (B,), global_cond: (B, cond_dim) -> (B, T, action_dim)"""
+        """x: (B, T, in_dim), timestep: (B,), global_cond: (B, cond_dim) -> (B, T, action_dim)"""
         cond = torch.cat([self.step_encoder(timestep), global_cond], dim=-1)
         h = x.transpose(1, 2)
         skips = []  # the finest level's output feeds no up level

@@ -9,10 +9,15 @@
 # noise), while an x0 model's are already close. It samples with 4 DDIM steps rather than 15
 # DDPM steps: a clean-sample model's held-out ActionMSE stays the same (within 1 % on a trained
 # model) with the U-Net run 4 times instead of 15; `sampler: ddpm` and `inference_steps: 15` give
-# the paper's sampling back. See docs/policy.md for both presets side by side.
+# the paper's sampling back. A chunk is 32 actions (3.2 s at 10 Hz), not the paper's 16: a chunk
+# used d steps after its observation has only its rows d.. left, and with one observation in
+# flight a 16-action chunk at 800 ms is executed alone, without the average of overlapping
+# chunks. On the lockstep latency sweep (BENCHMARKS.md, one dataset, 20 seeds) 16 / 24 / 32
+# actions succeeded 20 / 18 / 19 times at 100 ms, 10 / 16 / 16 at 500 ms and 0 / 4 / 13 at
+# 800 ms. See docs/policy.md for both presets side by side.
 model:
   modality: all
-  horizon: 16
+  horizon: 32
   obs_horizon: 1
   image_size: [64, 80]
   crop_fraction: 0.9

@@ -64,7 +64,7 @@ class DemoPlan:
     cap_minutes: float | None  # wall-clock cap on training (None: no cap)
     trials: int
     image_size: tuple[int, int]  # the dataset's stored image size (the preset's network input)
-    aggregate: str = "mean"
+    aggregate: str = "auto"  # the checkpoint's mode (mean, unless trained with a prefix)
     record_size: tuple[int, int] | None = None  # camera size while recording (None: image_size)
 
     @property

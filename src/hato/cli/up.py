@@ -227,9 +227,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="deploy: start the inference server here (local), use one elsewhere on "
                         "the ROS domain (remote), or run the model in the policy node, "
                         "synchronously (none, for debugging)")
-    p.add_argument("--aggregate", default="mean",
-                   help="deploy: how the policy node combines action chunks: mean, exp, latest, "
-                        "open_loop or inpaint")
+    p.add_argument("--aggregate", default="auto",
+                   help="deploy: how the policy node combines action chunks: auto (the "
+                        "checkpoint's: inpaint for a policy trained with a committed prefix, "
+                        "else mean), mean, exp, latest, open_loop or inpaint")
     p.add_argument("--device", default="auto",
                    help="torch device of the model: auto (cuda when present), cpu, cuda")
     p.add_argument("--view", action="store_true",
