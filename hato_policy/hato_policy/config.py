@@ -64,10 +64,11 @@ class ModelConfig:
     mlp_out: int = 64
     resnet: ResNetConfig = field(default_factory=ResNetConfig)
     unet: UNetConfig = field(default_factory=UNetConfig)
-    # Committed-prefix conditioning: in training, the first 0..prefix_steps rows of each chunk
-    # are given clean (with a mask channel) and only the rest is learned, so the network learns
-    # to continue a plan already under way; deployed with ``inpaint``, each chunk continues the
-    # steps committed while it was computed. 0: off (the paper's policy, replacement inpainting).
+    # Committed-prefix conditioning: in training, the first 1..prefix_steps rows of each chunk
+    # (none for half the samples) are given clean, with a mask channel, and only the rest is
+    # learned, so the network learns to continue a plan already under way; deployed with
+    # ``inpaint``, each chunk continues the steps committed while it was computed. 0: off (the
+    # paper's policy, replacement inpainting).
     prefix_steps: int = 0
 
     @property

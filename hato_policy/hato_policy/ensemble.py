@@ -169,12 +169,14 @@ class TemporalEnsemble:
         k = self.blend_steps
         self._offsets = [(s, o) for s, o in self._offsets if step - s < k]
         joined = [c for c in covering if c.order not in self._used]
+        offset = self._offset_at(step)
         if joined and self.last_action is not None:
             before = [c for c in covering if c.order in self._used]
-            ref = (self._combine(step, before)[0] + self._offset_at(step) if before
+            ref = (self._combine(step, before)[0] + offset if before
                    else self.last_action)  # the plan without them, or the last command
-            self._offsets.append((step, ref - a - self._offset_at(step)))
-        return a + self._offset_at(step)
+            self._offsets.append((step, ref - a - offset))
+            offset = self._offset_at(step)
+        return a + offset
 
     def _offset_at(self, step: int) -> np.ndarray:
         k = self.blend_steps

@@ -165,7 +165,8 @@ class DeployGraph:
                                  record=bool(p.record), output_dir=p.record or "data/bags",
                                  clock="lockstep" if p.clock == "lockstep" else "real_time",
                                  latency_steps=p.delay, latency_samples=tuple(p.delay_samples),
-                                 blend_steps=p.blend_steps, sampler=p.sampler, inference_steps=p.inference_steps)
+                                 blend_steps=p.blend_steps, sampler=p.sampler,
+                                 inference_steps=p.inference_steps)
         return roles.build("deploy", opts)
 
     def _camera_params(self) -> dict[str, Any]:

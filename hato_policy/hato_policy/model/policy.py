@@ -48,8 +48,8 @@ def make_sample_scheduler(cfg: PolicyConfig, sampler: str, steps: int
 
 
 # Samples trained without a prefix by a prefix-conditioned policy: with lengths uniform in
-# 0..prefix_steps, row 0 would be learned from 1 sample in prefix_steps + 1 (and was: a
-# checkpoint trained so lost the handover even without a prefix).
+# 0..prefix_steps, row 0 would be learned from 1 sample in prefix_steps + 1 (a handover
+# checkpoint trained so failed 17 of 20 trials with a 2-row prefix and 5 of 5 without).
 FREE_FRACTION = 0.5
 
 
