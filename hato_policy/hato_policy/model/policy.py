@@ -161,7 +161,8 @@ class DiffusionPolicy(nn.Module):
             raise ValueError(f"prefix must be (B, 0..{self.horizon - 1}, {self.action_dim}), "
                              f"got {tuple(prefix.shape)}")
         given = min(d, self.prefix_steps)
-        mask = committed_mask(torch.full((b,), given, device=x.device), self.horizon, x.dtype)
+        mask = (committed_mask(torch.full((b,), given, device=x.device), self.horizon, x.dtype)
+                if self.prefix_steps else None)  # the paper's network takes the actions alone
         steps = self.sample_steps
         for i, t in enumerate(steps.timesteps):
             if given:
@@ -171,7 +172,7 @@ class DiffusionPolicy(nn.Module):
                                   dtype=x.dtype)
                 x[:, :d] = steps.add_noise(prefix, eps, t.reshape(1))
             tt = torch.full((b,), int(t), device=x.device, dtype=torch.long)
-            out = net(torch.cat([x, mask], dim=-1) if self.prefix_steps else x, tt, cond)
+            out = net(x if mask is None else torch.cat([x, mask], dim=-1), tt, cond)
             x = steps.step(i, out, x, generator)
         if d:
             x[:, :d] = prefix
