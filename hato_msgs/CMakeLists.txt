@@ -16,6 +16,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES std_msgs sensor_msgs geometry_msgs
 )
 
+include("${CMAKE_CURRENT_SOURCE_DIR}/cmake/wheel_include_dirs.cmake")
+
 install(DIRECTORY msg DESTINATION share/${PROJECT_NAME})
 
 ament_export_dependencies(rosidl_default_runtime)

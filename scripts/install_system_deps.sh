@@ -5,9 +5,15 @@
 #   python3-venv                                     creating .venv/
 #   chromium                                         the browser test of the live view
 #                                                    (headless, software WebGL)
+#   cmake g++ (python3-dev)                          building hato_msgs with rosidl against
+#                                                    the ROS 2 wheels (Python's headers only
+#                                                    where python3 lacks them)
 set -euo pipefail
-pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libusb-1.0-0 chromium)
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libusb-1.0-0 chromium cmake g++)
 if ! python3 -c "import ensurepip" >/dev/null 2>&1; then pkgs+=(python3-venv); fi
+if ! python3 -c "import os, sysconfig; assert os.path.exists(os.path.join(sysconfig.get_paths()['include'], 'Python.h'))" >/dev/null 2>&1; then
+  pkgs+=(python3-dev)
+fi
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -16,6 +16,9 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HATO_GRAPH_BACKEND", "cyclonedds")
+# Fast DDS (rclpy's RMW) over UDP only: its shared-memory segments, left behind by the nodes a
+# test kills, can stall a later graph's discovery.
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
 # Nothing in the suite may wait on the network (a model hub, a dataset hub): offline, such a
 # wait would hang a test until its timeout instead of failing it.
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -113,3 +116,11 @@ def _no_process_outlives_its_test(request: pytest.FixtureRequest) -> Iterator[No
         names = "; ".join(f"{pid}: {cmd[:160]}" for pid, cmd in strays)
         warnings.warn(f"{request.node.nodeid} left processes running, killed: {names}",
                       stacklevel=1)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test that starts a graph (it takes a domain of its own) is a ``graph`` test: `make
+    test` runs those again on the other backend."""
+    for item in items:
+        if {"graph_domain", "graph_context"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.graph)

@@ -192,5 +192,3 @@ def test_the_graph_commands_run_on_rclpy_or_say_what_to_use_instead():
     assert results["record start"]["rc"] == 2
     assert "no recorder is listening" in results["record start"]["stderr"]
     assert results["topic echo"]["rc"] == 1  # nothing published: no message within the timeout
-    for name in ("topic list", "node list"):
-        assert results[name]["rc"] == 2 and "ros2" in results[name]["stderr"], results[name]

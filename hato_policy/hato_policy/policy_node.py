@@ -235,8 +235,11 @@ class PolicyNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _say(self, text: str, warn: bool = True) -> None:
-        if text != self._warned:
-            (self.get_logger().warn if warn else self.get_logger().info)(text)
+        if text != self._warned:  # one call site per severity: rclpy's loggers demand it
+            if warn:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
             self._warned = text
 
     def _stamp_time(self, msg: Any) -> float:

@@ -53,10 +53,12 @@ class EpisodeTimeout(RuntimeError):
 def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: float | None = None,
         real_time: bool = False, log_dir: str | None = None, clock: str = "",
         init: str = "default", joints: bool = False,
-        thumb: str = ability_hand.RIG_THUMB) -> GraphEpisode:
+        thumb: str = ability_hand.RIG_THUMB,
+        backends: dict[str, str] | None = None) -> GraphEpisode:
     """Run one episode; the processes are always stopped before this returns. ``joints`` keeps
     the arm joint positions the sim published (for comparing runs). ``max_sim_time`` defaults to
-    the task's episode time (hato_teleop.plans.episode_time)."""
+    the task's episode time (hato_teleop.plans.episode_time). ``backends`` runs the named nodes
+    on another graph backend (``{"sim_bridge": "cyclonedds"}``: a mixed graph)."""
     from hato import graph
     from hato_teleop.plans import episode_time
 
@@ -82,7 +84,10 @@ def run(task: str, seed: int, max_sim_time: float | None = None, wall_timeout: f
             if log_dir:
                 out = open(os.path.join(log_dir, f"{name}.log"), "w")  # noqa: SIM115
                 logs.append(out)
-            popen_held(cmd, keep=procs.append, env=env, stdout=out, stderr=subprocess.STDOUT)
+            own_env = env
+            if backends and name in backends:
+                own_env = dict(env, HATO_GRAPH_BACKEND=backends[name])
+            popen_held(cmd, keep=procs.append, env=own_env, stdout=out, stderr=subprocess.STDOUT)
         if started_here:
             graph.init(args=[])
         node = graph.Node(f"teleop_episode_watch_{os.getpid()}")

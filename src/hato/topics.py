@@ -88,6 +88,8 @@ def quest_input(side: str) -> str:
 
 
 CLOCK = "/clock"
+# Topics every rclpy node opens by itself (parameter events, its log), in no one's table.
+ROS_NODE_TOPICS = frozenset({"/parameter_events", "/rosout"})
 DIAGNOSTICS = "/diagnostics"
 SIM_TASK_STATUS = "/sim/task_status"
 SIM_RESET = "/sim/reset"

@@ -77,7 +77,8 @@ def test_ur5e_driver_publishes_state_follows_commands_and_holds_on_silence(graph
     ex.add_node(node)
     ex.add_node(probe)
     try:
-        assert {p.topic_name for p in node.publishers} == {st, pose, topics.DIAGNOSTICS}
+        assert {p.topic_name for p in node.publishers} - topics.ROS_NODE_TOPICS == {
+            st, pose, topics.DIAGNOSTICS}
         assert spin_until(ex, lambda: len(probe.got[st]) >= 5 and probe.got[pose])
         js = probe.got[st][-1]
         assert list(js.name) == rig.arm_joint_names("right")

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from hato_drivers.diagnostics import level_of
 
 from hato import rig, topics
 from hato.graph import Parameter, executors
@@ -143,7 +144,7 @@ def test_without_a_server_the_rig_holds_and_says_so(graph_context):
     assert policy.core.counters.chunks == 0
     assert np.abs(q1 - q0).max() < 0.02  # still where it was
     # no server status: no observation can be built, so no state; the node says why
-    assert got and all(m.level >= 1 for m in got)
+    assert got and all(level_of(m) >= 1 for m in got)
     assert policy.state in (WAITING, "no rig state", "starting")
 
 

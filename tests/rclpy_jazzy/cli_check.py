@@ -24,9 +24,7 @@ COMMANDS = {
     "topic pub": ["topic", "pub", "/sim/reset", "hato_msgs/msg/SimReset", "{seed: 7}", "--once"],
     "topic echo": ["topic", "echo", "/left_arm/joint_states", "--once", "--timeout", "0.3"],
     "topic hz": ["topic", "hz", "/left_arm/joint_states", "--window", "2", "--duration", "0.3"],
-    "topic list": ["topic", "list"],
-    "node list": ["node", "list"],
-}
+}  # `hato topic|node list` read rclpy's graph API: tested on real rclpy in tests/ros/
 
 
 def main() -> int:

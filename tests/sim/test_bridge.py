@@ -59,7 +59,7 @@ def test_bridge_speaks_the_driver_topics_and_follows_commands(graph_context):
     ex.add_node(probe)
     try:
         extra = {topics.CLOCK, topics.SIM_TASK_STATUS, topics.SIM_OBJECTS}
-        assert {p.topic_name for p in node.publishers} == {t.name for t in
+        assert {p.topic_name for p in node.publishers} - topics.ROS_NODE_TOPICS == {t.name for t in
                                                             topics.RIG_STATE_TOPICS} | extra
         assert {s.topic_name for s in node.subscriptions} >= {t.name for t in
                                                                topics.RIG_COMMAND_TOPICS}
@@ -160,7 +160,7 @@ def test_bridge_arm_holds_when_commands_stop(graph_context):
         node.destroy_node()
 
 
-def test_bridge_logs_and_counts_refused_commands_per_reason(graph_context, capsys):
+def test_bridge_logs_and_counts_refused_commands_per_reason(graph_context, capfd):
     from hato_sim.sim_bridge import SimBridge
 
     node = SimBridge(parameter_overrides=[
@@ -176,7 +176,7 @@ def test_bridge_logs_and_counts_refused_commands_per_reason(graph_context, capsy
         assert node.refused == {("left arm", "non-finite position"): 6,
                                 ("right hand", "missing joint"): 1,
                                 ("left arm", "wrong number of positions"): 1}
-        err = capsys.readouterr().err
+        err = capfd.readouterr().err  # rclpy logs from C, below sys.stderr
         assert err.count("left arm command rejected, non-finite position") == 1
         assert err.count("right hand command rejected, missing joint") == 1
         assert err.count("left arm command rejected, wrong number of positions") == 1

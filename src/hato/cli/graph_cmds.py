@@ -18,16 +18,15 @@ from hato.graph.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, to_b
 
 
 def _observe(args: argparse.Namespace):
-    from hato.graph.context import default_context
-    from hato.graph.introspect import observe
+    from hato.graph import introspect
 
     if graph.backend.name() == "rclpy":
-        # The listing reads hato's own announcements, which only the Cyclone DDS runtime sends.
-        raise RuntimeError("on the rclpy backend use `ros2 node list|info` and `ros2 topic "
-                           "list|info`, or run this with HATO_GRAPH_BACKEND=cyclonedds")
+        return introspect.observe_ros(args.spin_time)
+    from hato.graph.context import default_context
+
     graph.init(args=[])
     try:
-        return observe(default_context, args.spin_time)
+        return introspect.observe(default_context, args.spin_time)
     finally:
         graph.shutdown()
 

@@ -20,6 +20,7 @@ import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
+from hato.graph.msgs import decode_cdr
 from hato.recording.episode import (
     CUSTOM_DATA_KEY,
     EpisodeMetadata,
@@ -266,7 +267,7 @@ def check_bag_report(path: Path | str, typestore: Any = None, require_complete: 
                     continue
                 report.decoded[conn.topic] = report.decoded.get(conn.topic, 0) + 1
                 try:
-                    ts.deserialize_cdr(raw, conn.msgtype)
+                    decode_cdr(raw, conn.msgtype, ts)
                 except Exception as e:  # noqa: BLE001 - whatever the decoder raises, count it
                     report.undecodable[conn.topic] = report.undecodable.get(conn.topic, 0) + 1
                     first_error.setdefault(conn.topic, f"message {k} at {stamp} ns: "

@@ -30,6 +30,7 @@ from hato import rig, topics
 from hato.data import bags
 from hato.data.normalize import Normalizer
 from hato.data.resample import latest_at_or_before, make_ticks, quat_to_rotvec
+from hato.graph.msgs import decode_cdr
 
 log = logging.getLogger(__name__)
 
@@ -127,7 +128,7 @@ class Undecodable(Exception):
 
 def _deserialize(ts: Any, raw: bytes, msgtype: str) -> Any:
     try:
-        return ts.deserialize_cdr(raw, msgtype)
+        return decode_cdr(raw, msgtype, ts)
     except Exception as e:  # noqa: BLE001 - whatever the decoder raises
         raise Undecodable(f"{type(e).__name__}: {e}") from e
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from hato import rig, topics
 from hato.data import bags
+from hato.graph.msgs import decode_cdr
 
 
 def _collect(path: Path, ts: Any, frames: int) -> dict[str, Any]:
@@ -42,7 +43,7 @@ def _collect(path: Path, ts: Any, frames: int) -> dict[str, Any]:
             if conn.msgtype not in ("sensor_msgs/msg/JointState", "hato_msgs/msg/TouchArray",
                                     "hato_msgs/msg/ControllerInput"):
                 continue
-            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            msg = decode_cdr(raw, conn.msgtype, ts)
             if conn.msgtype.endswith("JointState"):
                 v = np.asarray(msg.position, dtype=float)
             elif conn.msgtype.endswith("TouchArray"):
@@ -97,7 +98,7 @@ def render(path: Path | str, out: Path | str | None = None, frames: int = 8,
         cam, kind = data["image_topics"][topic]
         for c, (t, raw, mtype) in enumerate(data["cams"][topic][:frames]):
             ax = fig.add_subplot(grid[r, c])
-            img = bags.decode_image(ts.deserialize_cdr(raw, mtype), mtype)
+            img = bags.decode_image(decode_cdr(raw, mtype, ts), mtype)
             ax.imshow(img, cmap="viridis" if kind == "depth" else None)
             ax.set_xticks([])
             ax.set_yticks([])

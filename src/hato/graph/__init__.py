@@ -178,7 +178,7 @@ def run_node(node_factory: Any, args: list[str] | None = None, *,
             ex = (executors.MultiThreadedExecutor() if multithreaded
                   else executors.SingleThreadedExecutor())
             ex.add_node(node)
-            ex.spin()
+            _spin_until_stopped(ex)
     except (KeyboardInterrupt, executors.ExternalShutdownException):
         pass  # a stop: the cleanup below runs whenever it came
     finally:
@@ -190,6 +190,19 @@ def run_node(node_factory: Any, args: list[str] | None = None, *,
     if status:
         raise SystemExit(status)
     return status
+
+
+SIGNAL_POLL_S = 0.1
+
+
+def _spin_until_stopped(ex: Any) -> None:
+    """rclpy waits for work in C, where a Python signal handler (the SIGTERM and Ctrl-C handling
+    above) cannot run until the wait returns: it spins in waits of at most SIGNAL_POLL_S."""
+    if backend.name() != "rclpy":
+        ex.spin()
+        return
+    while ok():
+        ex.spin_once(timeout_sec=SIGNAL_POLL_S)
 
 
 def _clean_up(ex: Any, node: Any) -> None:

@@ -1,24 +1,22 @@
 """What ``hato node list`` and ``hato topic list`` see: the graph as the nodes announce it.
 
-Every node announces itself on ``ros_discovery_info`` (as every ROS 2 node does, so real rclpy
-nodes are listed too) and hato's runtime also shares each node's topics and types on
-``hato_graph_info``. Both are transient-local, so a fresh observer gets the current state at once.
+On rclpy, the graph is rclpy's own (every ROS 2 participant, with each node's topics).
+On the Cyclone DDS runtime, every node announces itself on ``ros_discovery_info`` (as every
+ROS 2 node does, so real rclpy nodes are listed too) and hato's runtime also shares each node's
+topics and types on ``hato_graph_info``. Both are transient-local, so a fresh observer gets the
+current state at once.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
-
-from cyclonedds._clayer import ddspy_take
-from cyclonedds.core import InstanceState, SampleState, ViewState
-from cyclonedds.sub import DataReader
+from typing import Any
 
 from hato.graph import msgs
-from hato.graph.context import DISCOVERY_TOPIC, GRAPH_INFO_TOPIC, Context, dds_qos, delete_entity
 from hato.graph.qos import DurabilityPolicy, QoSProfile
 
-_ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _OBSERVER_QOS = QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -54,8 +52,57 @@ class GraphView:
         return [n for n in self.nodes.values() if any(t == topic for t, _ in n.subscribers)]
 
 
-def observe(context: Context, seconds: float = 1.5) -> GraphView:
-    """Collect the announcements of every live process for ``seconds``."""
+def observe_ros(seconds: float = 1.5) -> GraphView:
+    """rclpy's graph after ``seconds`` of discovery: every node of every ROS 2 participant on
+    this domain, with the topics and types each publishes and subscribes to."""
+    import rclpy
+
+    own = f"hato_cli_{os.getpid()}"
+    rclpy.init(args=[])
+    try:
+        node = rclpy.create_node(own)
+        rclpy.spin_once(node, timeout_sec=0.0)
+        _wait_for_discovery(node, seconds)
+        view = GraphView()
+        for name, namespace in node.get_node_names_and_namespaces():
+            if name == own:
+                continue
+            view.nodes.setdefault(NodeView(namespace, name).fqn, _ros_node(node, name, namespace))
+        node.destroy_node()
+        return view
+    finally:
+        rclpy.try_shutdown()
+
+
+def _wait_for_discovery(node: Any, seconds: float) -> None:
+    import rclpy
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+
+
+def _ros_node(node: Any, name: str, namespace: str) -> NodeView:
+    def flat(pairs: list[tuple[str, list[str]]]) -> list[tuple[str, str]]:
+        return [(topic, typ) for topic, types in pairs for typ in types]
+
+    try:
+        pubs = node.get_publisher_names_and_types_by_node(name, namespace)
+        subs = node.get_subscriber_names_and_types_by_node(name, namespace)
+    except Exception:  # noqa: BLE001 - the node left while it was being listed
+        pubs = subs = []
+    return NodeView(namespace, name, flat(pubs), flat(subs), hato=True)
+
+
+def observe(context: Any, seconds: float = 1.5) -> GraphView:
+    """Collect the announcements of every live process for ``seconds`` (Cyclone DDS runtime)."""
+    from cyclonedds._clayer import ddspy_take
+    from cyclonedds.core import InstanceState, SampleState, ViewState
+    from cyclonedds.sub import DataReader
+
+    from hato.graph.context import DISCOVERY_TOPIC, GRAPH_INFO_TOPIC, dds_qos, delete_entity
+
+    any_state = SampleState.Any | ViewState.Any | InstanceState.Any
     part = context.participant
     readers = {}
     for dds_name, tname in ((DISCOVERY_TOPIC, "rmw_dds_common/msg/ParticipantEntitiesInfo"),
@@ -67,7 +114,7 @@ def observe(context: Context, seconds: float = 1.5) -> GraphView:
     try:
         while time.monotonic() < deadline:
             for tname, reader in readers.items():
-                got = ddspy_take(reader._ref, _ANY, 256)
+                got = ddspy_take(reader._ref, any_state, 256)
                 if isinstance(got, int):
                     continue
                 for data, info in got:

@@ -12,6 +12,7 @@ With rclpy present, :func:`get_message` returns the generated rclpy classes inst
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import os
 import threading
 from functools import cache
@@ -266,13 +267,17 @@ def get_message(type_name: str) -> type:
 def _lookup(type_name: str) -> type:
     name = normalize_type_name(type_name)
     if backend.name() == "rclpy":
-        from rosidl_runtime_py.utilities import get_message as ros_get_message
-
-        try:
-            return ros_get_message(name)
-        except (AttributeError, ModuleNotFoundError, ValueError) as exc:
-            raise MessageTypeError(f"unknown message type {name!r}: {exc}") from exc
+        return _generated_class(name)
     return _message_class(name)
+
+
+def _generated_class(name: str) -> type:
+    """rosidl's generated Python class for ``pkg/msg/Type`` (the module ``pkg.msg``)."""
+    package, kind, type_ = name.split("/")
+    try:
+        return getattr(importlib.import_module(f"{package}.{kind}"), type_)
+    except (AttributeError, ModuleNotFoundError) as exc:
+        raise MessageTypeError(f"unknown message type {name!r}: {exc}") from exc
 
 
 def serialize(msg: Any, type_name: str | None = None) -> bytes:
@@ -299,10 +304,45 @@ def deserialize(data: bytes | memoryview, type_name: str) -> Any:
     name = type_name if type_name in _known else normalize_type_name(type_name)
     _message_class(name)
     _known.add(name)
+    return _decode_prefix(data, name)[0]  # Fast DDS peers send trailing slack
+
+
+def _decode_prefix(data: bytes | memoryview, type_name: str,
+                   ts: Typestore | None = None) -> tuple[Any, int]:
+    """A rosbags message from the front of CDR bytes, and the bytes it took (header included)."""
+    ts = ts or typestore()
+    raw = memoryview(data)
+    if len(raw) < 4 or bytes(raw[:2]) not in (b"\x00\x00", b"\x00\x01"):
+        raise ValueError(f"cannot decode {len(raw)} bytes as {type_name}: not CDR")
+    msgdef = ts.get_msgdef(type_name)
+    func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
     try:
-        return typestore().deserialize_cdr(data, name)
+        msg, pos = func(raw[4:], 0, msgdef.cls, ts)
     except Exception as exc:  # rosbags raises several kinds on garbage
-        raise ValueError(f"cannot decode {len(data)} bytes as {name}: {exc}") from exc
+        raise ValueError(f"cannot decode {len(raw)} bytes as {type_name}: {exc}") from exc
+    if 4 + pos > len(raw):
+        raise ValueError(f"cannot decode {len(raw)} bytes as {type_name}: truncated")
+    return msg, 4 + pos
+
+
+def decode_cdr(data: bytes | memoryview, type_name: str, ts: Typestore | None = None) -> Any:
+    """A rosbags-style message from CDR bytes that may carry trailing slack.
+
+    rmw_fastrtps hands out serialized messages (raw subscriptions, rclpy's serialize_message)
+    sized by its estimate, a few words longer than the message; rosbags' own decoder refuses
+    those, so everything that decodes live bytes or bags goes through here.
+    """
+    return _decode_prefix(data, type_name if ts else normalize_type_name(type_name), ts)[0]
+
+
+def exact_cdr(data: bytes | memoryview, type_name: str) -> bytes:
+    """CDR bytes cut to the message's own length (what rosbag2 readers everywhere accept).
+    Bytes that do not decode are returned whole: a recorder keeps what it was given."""
+    try:
+        end = _decode_prefix(data, normalize_type_name(type_name))[1]
+    except ValueError:
+        return bytes(data)
+    return bytes(data[:end]) if end < len(data) else bytes(data)
 
 
 def prepare(type_name: str) -> None:

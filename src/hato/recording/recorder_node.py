@@ -132,7 +132,7 @@ class RecorderNode(Node):
         control = {topics.quest_input(s): s for s in ("left", "right")}
         for t in self.recorded:
             self._subs.append(self.create_subscription(
-                get_message(t.msgtype), t.name, self._make_cb(t.name, control.get(t.name)),
+                get_message(t.msgtype), t.name, self._make_cb(t.name, control.get(t.name), t.msgtype),
                 self._qos(t), raw=True))
         for name, side in control.items():
             if name not in recorded_names:
@@ -165,21 +165,23 @@ class RecorderNode(Node):
         return graph.QoSProfile(depth=max(int(base.depth), READER_DEPTH),
                                 reliability=base.reliability, durability=base.durability)
 
-    def _make_cb(self, record_as: str | None, side: str | None, task: bool = False) -> Any:
+    def _make_cb(self, record_as: str | None, side: str | None, msgtype: str = "",
+                 task: bool = False) -> Any:
         core = self.core
         task = task or record_as == topics.SIM_TASK_STATUS
         ts = gmsgs.typestore()
 
         def cb(data: bytes) -> None:
+            # cut to the message's length: Fast DDS's serialized messages carry trailing slack
             if record_as is not None:
-                core.on_message(record_as, data, now_ns(self))
+                core.on_message(record_as, gmsgs.exact_cdr(data, msgtype), now_ns(self))
             try:
                 if side is not None:
-                    msg = ts.deserialize_cdr(data, "hato_msgs/msg/ControllerInput")
+                    msg = gmsgs.decode_cdr(data, "hato_msgs/msg/ControllerInput", ts)
                     core.on_controller(side, {b: bool(getattr(msg, f))
                                               for b, f in BUTTON_FIELDS.items()})
                 elif task:
-                    msg = ts.deserialize_cdr(data, "hato_msgs/msg/TaskStatus")
+                    msg = gmsgs.decode_cdr(data, "hato_msgs/msg/TaskStatus", ts)
                     core.on_task_status({"task": msg.task, "seed": int(msg.seed),
                                          "init": msg.init, "episode": int(msg.episode),
                                          "pickup": bool(msg.pickup),

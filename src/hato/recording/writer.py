@@ -36,6 +36,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from hato.graph.msgs import decode_cdr
 from hato.recording.episode import CUSTOM_DATA_KEY, EpisodeMetadata, write_metadata
 
 log = logging.getLogger(__name__)
@@ -101,7 +102,7 @@ class ImageEncoder:
     def encode(self, cdr: bytes) -> bytes:
         import cv2
 
-        msg = self.ts.deserialize_cdr(cdr, IMAGE_TYPE)
+        msg = decode_cdr(cdr, IMAGE_TYPE, self.ts)
         enc = msg.encoding
         h, w = int(msg.height), int(msg.width)
         data = np.asarray(msg.data, dtype=np.uint8)

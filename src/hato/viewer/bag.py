@@ -51,7 +51,7 @@ def log_bag(path: Path | str, logger: RigLogger, image_rate_hz: float = 5.0,
                 out.skipped[topic] = out.skipped.get(topic, 0) + 1
                 continue
             try:
-                logger.log(topic, ts.deserialize_cdr(raw, conn.msgtype), stamp)
+                logger.log(topic, gmsgs.decode_cdr(raw, conn.msgtype, ts), stamp)
             except Exception as e:  # noqa: BLE001 - a damaged message is reported, not fatal
                 out.bad.setdefault(topic, f"{type(e).__name__}: {e}")
                 continue

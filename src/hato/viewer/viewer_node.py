@@ -131,7 +131,7 @@ class ViewerNode(Node):
                 continue
             data, t_ns = item
             try:
-                self.logger_rr.log(topic, ts.deserialize_cdr(data, self._types[topic]), t_ns)
+                self.logger_rr.log(topic, gmsgs.decode_cdr(data, self._types[topic], ts), t_ns)
             except Exception as e:  # noqa: BLE001 - one bad message must not stop the view
                 self.errors[topic] = self.errors.get(topic, 0) + 1
                 self.get_logger().warn(f"not drawn: a message on {topic} ({e})",
