@@ -72,3 +72,13 @@ def test_rclpy_carries_the_generated_hato_msgs(graph_domain):
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["rmw_fastrtps_cpp", "[7,", "9]"], out.stdout
+
+
+def test_the_msgs_build_names_the_step_that_failed(tmp_path):
+    venv = tmp_path / "venv"
+    (venv / "bin").mkdir(parents=True)
+    (venv / "bin" / "python").symlink_to(sys._base_executable)  # a Python without rclpy
+    out = subprocess.run(["bash", str(REPO / "scripts" / "build_hato_msgs.sh"), str(venv)],
+                         cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1  # this module runs where the wheels exist (Linux x86_64)
+    assert "building hato_msgs failed: rclpy does not import" in out.stderr, out.stderr

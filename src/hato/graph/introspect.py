@@ -75,11 +75,22 @@ def observe_ros(seconds: float = 1.5) -> GraphView:
 
 
 def _wait_for_discovery(node: Any, seconds: float) -> None:
+    """Spin ``seconds``, then on until two looks half a second apart see the same nodes (Fast DDS
+    over UDP on a busy machine can take longer than that to report them), at most 3 x seconds."""
     import rclpy
 
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+    now = time.monotonic()
+    look_at, give_up = now + seconds, now + 3 * seconds
+    seen = None
+    while True:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        now = time.monotonic()
+        if now < look_at:
+            continue
+        names = set(node.get_node_names_and_namespaces())
+        if (len(names) > 1 and names == seen) or now >= give_up:  # itself, and others
+            return
+        seen, look_at = names, now + 0.5
 
 
 def _ros_node(node: Any, name: str, namespace: str) -> NodeView:
