@@ -100,3 +100,17 @@ def test_pose_matrix_round_trip():
     bad.orientation.w = float("nan")
     with pytest.raises(ValueError):
         convert.pose_to_matrix(bad)
+
+
+def test_trailing_slack_from_fast_dds_is_read_and_cut_off():
+    # rmw_fastrtps sizes serialized messages by its estimate: a 68-byte JointState came as 76
+    js = msgs.get_message("sensor_msgs/msg/JointState")(name=["a", "b"], position=[1.0, 2.0])
+    exact = msgs.serialize(js)
+    slack = exact + b"\x72\x2a\x00\x00\x00\x00\x00\x00"
+    assert list(msgs.decode_cdr(slack, "sensor_msgs/msg/JointState").name) == ["a", "b"]
+    assert list(msgs.deserialize(slack, "sensor_msgs/msg/JointState").position) == [1.0, 2.0]
+    assert msgs.exact_cdr(slack, "sensor_msgs/msg/JointState") == exact
+    assert msgs.exact_cdr(exact, "sensor_msgs/msg/JointState") == exact
+    with pytest.raises(ValueError, match="truncated|cannot decode"):
+        msgs.decode_cdr(exact[:20], "sensor_msgs/msg/JointState")
+    assert msgs.exact_cdr(b"garbage", "sensor_msgs/msg/JointState") == b"garbage"  # kept whole

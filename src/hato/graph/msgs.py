@@ -326,23 +326,24 @@ def _decode_prefix(data: bytes | memoryview, type_name: str,
 
 
 def decode_cdr(data: bytes | memoryview, type_name: str, ts: Typestore | None = None) -> Any:
-    """A rosbags-style message from CDR bytes that may carry trailing slack.
+    """A rosbags-style message (``type_name`` as ``pkg/msg/Type``) from CDR bytes that may carry
+    trailing slack.
 
     rmw_fastrtps hands out serialized messages (raw subscriptions, rclpy's serialize_message)
     sized by its estimate, a few words longer than the message; rosbags' own decoder refuses
     those, so everything that decodes live bytes or bags goes through here.
     """
-    return _decode_prefix(data, type_name if ts else normalize_type_name(type_name), ts)[0]
+    return _decode_prefix(data, type_name, ts)[0]
 
 
 def exact_cdr(data: bytes | memoryview, type_name: str) -> bytes:
     """CDR bytes cut to the message's own length (what rosbag2 readers everywhere accept).
     Bytes that do not decode are returned whole: a recorder keeps what it was given."""
     try:
-        end = _decode_prefix(data, normalize_type_name(type_name))[1]
+        end = _decode_prefix(data, type_name)[1]
     except ValueError:
         return bytes(data)
-    return bytes(data[:end]) if end < len(data) else bytes(data)
+    return bytes(data[:end])
 
 
 def prepare(type_name: str) -> None:

@@ -132,8 +132,8 @@ class RecorderNode(Node):
         control = {topics.quest_input(s): s for s in ("left", "right")}
         for t in self.recorded:
             self._subs.append(self.create_subscription(
-                get_message(t.msgtype), t.name, self._make_cb(t.name, control.get(t.name), t.msgtype),
-                self._qos(t), raw=True))
+                get_message(t.msgtype), t.name,
+                self._make_cb(t.name, control.get(t.name), t.msgtype), self._qos(t), raw=True))
         for name, side in control.items():
             if name not in recorded_names:
                 self._subs.append(self.create_subscription(
