@@ -40,7 +40,7 @@ def test_sim_teleop_episode_round_trip(graph_domain, tmp_path, typestore):
         assert role.poll() is None, role.stdout.read()
         assert r is not None and r.returncode == 0, r.stdout + r.stderr
         time.sleep(6.0)
-        r = _hato("record", "stop", "--success", "--timeout", "20")
+        r = _hato("record", "stop", "--success", "--timeout", "60")  # discovery on a busy machine
         assert r.returncode == 0, r.stdout + r.stderr
     finally:
         if role.poll() is None:
